@@ -381,4 +381,28 @@ fn main() {
     if explicit("reference") {
         recompute_reference();
     }
+    for path in filter.iter().filter(|f| f.ends_with(".gn")) {
+        file(path, runs, &reference);
+    }
+}
+
+/// Any scene file (`cargo bench --bench gems -- path/to/room.gn`): time, and each
+/// surface against the reference, to try a variant of a room.
+fn file(path: &str, runs: usize, reference: &Option<HashMap<String, f64>>) {
+    let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let run = solve(&scene_from(&src), runs);
+    let st = &run.solution.stats;
+    println!(
+        "file/{path}: {} patches {} elements {} shots {:.3} s  {}",
+        run.patches,
+        run.elements,
+        st.shots,
+        st.seconds,
+        accuracy(&run, reference)
+    );
+    for (name, m) in &run.means {
+        if let Some(r) = reference.as_ref().and_then(|r| r.get(name)).filter(|r| **r > 0.0) {
+            println!("    {name:12} {m:.5} reference {r:.5} {:+.2}%", 100.0 * (m - r) / r);
+        }
+    }
 }

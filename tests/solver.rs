@@ -662,3 +662,29 @@ fn with_many_elements_per_patch_the_tail_of_the_solve_stays_exact() {
         }
     }
 }
+
+#[test]
+fn a_shooter_straddling_the_receiving_plane_is_not_shadowed_from_behind_it() {
+    // The emitter stands across the receiver's plane (z = 0), its centre behind it. A
+    // wall between them, from z = -0.3 to just above the plane, blocks the rays aimed at
+    // the emitter's centre but none aimed at its part in front (z > 0), the only part
+    // whose light reaches the receiver. So its rays must aim there: with 4 rays the
+    // receiver gets exactly what it gets with no visibility test.
+    let emitter = "{{1.5 0 -0.6} {1.5 0 0.4} {1.5 1 -0.6}}";
+    let receiver = "{{0 0 0} {1 0 0} {0 1 0}}";
+    let behind = "gn_model wall recsurface {{1.3 -1 -0.3} {1.3 2 -0.3} {1.3 -1 0.001}} material black";
+    for elements in ["", "elements 4 4 receivers centres", "elements 4 4 receivers vertices"] {
+        let shoot = |shadows: u32| {
+            let src = pair_script(emitter, receiver, 4, shadows, behind)
+                .replace("subdivide 4 4 material grey", &format!("subdivide 4 4 {elements} material grey"));
+            let scene = scene(&src);
+            let mesh = Mesh::new(&scene);
+            let mut solver = Solver::new(&scene, &mesh);
+            solver.shoot(mesh.surfaces[0].first_patch as usize);
+            solver.receiver_radiosity()
+        };
+        let (open, rays) = (shoot(0), shoot(4));
+        assert!(open.iter().any(|b| b.x > 0.0), "{elements:?}: the receiver is lit");
+        assert_eq!(rays, open, "{elements:?}");
+    }
+}

@@ -25,7 +25,8 @@
 //!   taken back later (over-relaxed Southwell iteration; Gortler, Cohen and Slusallek
 //!   1994). F = 1.2 needs about 40% fewer shots to a threshold, and its residual, of
 //!   both signs, leaves the solution nearer the converged one. Unshot power counts by
-//!   size, element by element.
+//!   size, element by element. Patches that reflect nothing are not overshot: no light
+//!   comes back to them, so their debt would only cost shots.
 //! - Coarse shots: once the unshot power is below `COARSE_BELOW` of the emitted power, in
 //!   scenes of many patches holding several elements each, shots are received at patch
 //!   centres and spread evenly over each patch's elements.
@@ -178,7 +179,10 @@ const PATCH_CHUNK: usize = 8192;
 const MAX_LEVEL: usize = 4;
 /// A block of a shooting patch shoots as one polygon to receivers at least this many
 /// times its size away; nearer receivers see finer blocks.
-const NEAR: f64 = 2.0;
+const NEAR: f64 = 3.0;
+/// A tile in no shadow at least this many times its diagonal from the shooter has its
+/// form factors interpolated from eight exact ones (`serendipity`).
+const FAR_TILE: f64 = 2.0;
 /// Shadows a tile keeps at most; with more it keeps its surface's whole list.
 const MAX_TILE_SHADOWS: usize = 64;
 /// Once the unshot power is below this fraction of the emitted power, shots are
@@ -229,6 +233,9 @@ struct Receiving {
     shadows: std::ops::Range<usize>,
     /// Some ray target has no shadow projection: trace its rays.
     trace: bool,
+    /// The shot's ray targets as this surface's receivers aim at them: those behind its
+    /// plane moved onto the part of the shooter in front (`target_in_front`).
+    targets: [DVec3; 4],
 }
 
 /// A block of the shooting patch's elements, shooting as one polygon.
@@ -520,11 +527,14 @@ impl<'m> Solver<'m> {
         Some(shooter)
     }
 
-    /// Shoots patch `shooter`'s unshot radiosity (times the relaxation factor) to every
+    /// Shoots patch `shooter`'s unshot radiosity (times the relaxation factor, if it
+    /// reflects any light) to every
     /// receiver on other surfaces.
     pub fn shoot(&mut self, shooter: usize) {
         let mesh = self.mesh;
-        let omega = self.relaxation;
+        // A patch that reflects nothing never gets light back, so overshooting it would
+        // only leave a debt for it to shoot back: it shoots exactly its unshot light.
+        let omega = if self.reflect[shooter].max_element() > 0.0 { self.relaxation } else { 1.0 };
         let rays = self.shadow_rays;
         let shooter_surface = mesh.patch_surface[shooter] as usize;
         let corners = mesh.patch_corners(shooter);
@@ -566,11 +576,13 @@ impl<'m> Solver<'m> {
             if rec.active {
                 updates += sm.receiver_count() as u64;
                 let coords = PlaneCoords { sx: info.sx, tx: info.tx, ty: info.ty };
-                let targets: &[DVec3] = if sm.has_elements {
-                    &shot.samples[..shot.sample_count]
-                } else {
-                    std::slice::from_ref(&shot.center)
-                };
+                let count = if sm.has_elements { shot.sample_count } else { 1 };
+                let mut targets = if sm.has_elements { shot.samples } else { [shot.center; 4] };
+                for target in &mut targets[..count] {
+                    *target = visibility::target_in_front(&sm.shape, &corners, *target);
+                }
+                rec.targets = targets;
+                let targets = &targets[..count];
                 for &o in self.occluders.candidates(r) {
                     let occluder = &mesh.surfaces[o as usize].shape;
                     for (k, &target) in targets.iter().enumerate() {
@@ -1161,17 +1173,33 @@ impl ShotContext<'_> {
                     let list = if k <= MAX_TILE_SHADOWS { Vec16::Some(&buffer[..k]) } else { Vec16::All };
                     self.shade(sm, &tile, shadows, list, &mut vis);
                 }
-                View::Trace => self.trace(sm, &tile, candidates, &mut vis, &mut cache),
+                View::Trace => self.trace(sm, &tile, candidates, &rec.targets, &mut vis, &mut cache),
             }
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
             }
             let s_end = ss[LANES - 1];
+            let far = matches!(view, View::Clear) && self.far_tile(sm, &tile, &ss, rec.levels);
+            // A far tile in no shadow: the form factor varies smoothly over it, so eight
+            // exact values (its corners and edge midpoints) give the rest by quadratic
+            // serendipity interpolation, at an eighth of the kernel's work.
+            let nodes = if far { self.tile_nodes(sm, info, &tile, &ss, polygons) } else { None };
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
                 let row = r * cols_us + col0 as usize;
                 let mut delta = [[0.0f64; LANES]; 3];
-                if !matches!(view, View::Blocked) {
+                if let Some((f8, xi)) = &nodes {
+                    let t = sm.receiver_t(band.row0 + r as u32);
+                    let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
+                    let eta = 2.0 * (t - t0) / (t1 - t0) - 1.0;
+                    let power = shooter.blocks[0].power * self.target_weights(sm).iter().sum::<f64>();
+                    for l in 0..LANES {
+                        let f = serendipity(f8, xi[l], eta);
+                        delta[0][l] = power.x * f;
+                        delta[1][l] = power.y * f;
+                        delta[2][l] = power.z * f;
+                    }
+                } else if !matches!(view, View::Blocked) {
                     let t = sm.receiver_t(band.row0 + r as u32);
                     let mut x = [0.0; LANES];
                     for l in 0..LANES {
@@ -1238,6 +1266,54 @@ impl ShotContext<'_> {
             }
             col0 += ncol;
         }
+    }
+
+    /// Whether a tile is far enough from the shooter, for its size, to interpolate its
+    /// form factors (and sees the shooter as one polygon): at least `FAR_TILE` times its
+    /// diagonal away, and at least three receivers each way.
+    #[inline(always)]
+    fn far_tile(&self, sm: &SurfaceMesh, tile: &Tile, ss: &[f64; LANES], levels: usize) -> bool {
+        if tile.ncol < 3 || tile.nrow < 3 {
+            return false;
+        }
+        let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
+        let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
+        let corners = [sm.shape.point(s0, t0), sm.shape.point(s1, t0), sm.shape.point(s1, t1), sm.shape.point(s0, t1)];
+        let distance = box_distance(&Aabb::from_points(&corners), &self.shooter.bounds);
+        let diagonal = (corners[2] - corners[0]).length().max((corners[3] - corners[1]).length());
+        distance >= FAR_TILE * diagonal && self.shooter.level_for(distance, levels) == 0
+    }
+
+    /// The exact form factors at a tile's eight serendipity nodes, and each lane's
+    /// coordinate xi in [-1, 1] across the tile; `None` if the shooter is wholly behind
+    /// the receiving plane.
+    #[inline(always)]
+    fn tile_nodes(
+        &self,
+        sm: &SurfaceMesh,
+        info: &SurfaceInfo,
+        tile: &Tile,
+        ss: &[f64; LANES],
+        polygons: &[Option<Polygon>],
+    ) -> Option<([f64; LANES], [f64; LANES])> {
+        let poly = polygons[0].as_ref()?;
+        let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
+        let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
+        let mut x = [0.0; LANES];
+        let mut y = [0.0; LANES];
+        for (k, (a, b)) in SERENDIPITY.iter().enumerate() {
+            let s = s0 + 0.5 * (a + 1.0) * (s1 - s0);
+            let t = t0 + 0.5 * (b + 1.0) * (t1 - t0);
+            x[k] = s * info.sx + t * info.tx;
+            y[k] = t * info.ty;
+        }
+        let mut f = [0.0; LANES];
+        self.kernel.row(poly, &x, &y, &mut f);
+        let mut xi = [0.0; LANES];
+        for (l, v) in xi.iter_mut().enumerate() {
+            *v = 2.0 * (ss[l] - s0) / (s1 - s0) - 1.0;
+        }
+        Some((f, xi))
     }
 
     /// The weights of the ray targets for a receiver of `sm` in a whole-patch shot.
@@ -1385,6 +1461,7 @@ impl ShotContext<'_> {
         sm: &SurfaceMesh,
         tile: &Tile,
         candidates: &[u32],
+        targets: &[DVec3; 4],
         vis: &mut [[[f64; LANES]; 4]; LANES],
         cache: &mut Option<u32>,
     ) {
@@ -1400,24 +1477,18 @@ impl ShotContext<'_> {
                         self.mesh,
                         candidates,
                         sm.receiver_point(i, j),
-                        &shooter.samples[..k],
+                        &targets[..k],
                         &weights[..k],
                         cache,
                     )
                 } else if self.rays <= 1 {
-                    visibility::unblocked_fraction(
-                        self.mesh,
-                        candidates,
-                        &[sm.receiver_point(i, j)],
-                        shooter.center,
-                        cache,
-                    )
+                    visibility::unblocked_fraction(self.mesh, candidates, &[sm.receiver_point(i, j)], targets[0], cache)
                 } else {
                     let k = usize::from(self.rays.min(4));
                     let corners = [(0, 0), (1, 0), (1, 1), (0, 1)];
                     let origins =
                         corners.map(|(di, dj)| sm.shape.point(corner_coord(i + di, sm.u), corner_coord(j + dj, sm.v)));
-                    visibility::unblocked_fraction(self.mesh, candidates, &origins[..k], shooter.center, cache)
+                    visibility::unblocked_fraction(self.mesh, candidates, &origins[..k], targets[0], cache)
                 };
                 for target in vr.iter_mut() {
                     target[c] = v;
@@ -1437,6 +1508,24 @@ fn band_avx512(ctx: &ShotContext, band: &Band, out: BandSlices) {
 #[target_feature(enable = "avx2,fma")]
 fn band_avx2(ctx: &ShotContext, band: &Band, out: BandSlices) {
     ctx.band_impl(band, out);
+}
+
+/// The eight nodes (xi, eta) of the quadratic serendipity square: corners, then edge
+/// midpoints.
+const SERENDIPITY: [(f64, f64); LANES] =
+    [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (0.0, -1.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)];
+
+/// The quadratic serendipity interpolant of the node values `f` at (xi, eta): exact for
+/// every quadratic, and for x^2 y and x y^2.
+#[inline(always)]
+fn serendipity(f: &[f64; LANES], xi: f64, eta: f64) -> f64 {
+    let (xm, xp, ym, yp) = (1.0 - xi, 1.0 + xi, 1.0 - eta, 1.0 + eta);
+    let (xx, yy) = (1.0 - xi * xi, 1.0 - eta * eta);
+    0.25 * (f[0] * xm * ym * (-xi - eta - 1.0)
+        + f[1] * xp * ym * (xi - eta - 1.0)
+        + f[2] * xp * yp * (xi + eta - 1.0)
+        + f[3] * xm * yp * (-xi + eta - 1.0))
+        + 0.5 * (f[4] * xx * ym + f[5] * xp * yy + f[6] * xx * yp + f[7] * xm * yy)
 }
 
 /// A tile's view of the shooter.

@@ -109,6 +109,45 @@ pub fn in_front(plane: &Parallelogram, points: &[DVec3; 4]) -> bool {
     points.iter().any(|p| plane.normal.dot(*p - plane.origin) > 1e-9 * scale)
 }
 
+/// A ray target for receivers on `plane`: `target` if it is in front of the plane, else
+/// the centroid of the part of the shooting patch (corners `c`) in front of it. Light
+/// reaches the plane only from that part (the form factor is clipped to it), so a ray
+/// aimed behind the plane would test visibility of light that does not come.
+pub fn target_in_front(plane: &Parallelogram, c: &[DVec3; 4], target: DVec3) -> DVec3 {
+    let scale = plane.edge_s.length() + plane.edge_t.length();
+    let height = |p: DVec3| plane.normal.dot(p - plane.origin);
+    if height(target) > 1e-6 * scale {
+        return target;
+    }
+    // The patch clipped to the front half-space (Sutherland-Hodgman, one plane).
+    let mut part = [DVec3::ZERO; 8];
+    let mut n = 0;
+    for k in 0..4 {
+        let (a, b) = (c[k], c[(k + 1) % 4]);
+        let (ha, hb) = (height(a), height(b));
+        if ha > 0.0 {
+            part[n] = a;
+            n += 1;
+        }
+        if (ha > 0.0) != (hb > 0.0) {
+            part[n] = a + (b - a) * (ha / (ha - hb));
+            n += 1;
+        }
+    }
+    // Its centroid, by a fan of triangles.
+    let (mut area, mut sum) = (0.0, DVec3::ZERO);
+    for k in 1..n.saturating_sub(1) {
+        let a = (part[k] - part[0]).cross(part[k + 1] - part[0]).length();
+        area += a;
+        sum += a * (part[0] + part[k] + part[k + 1]) / 3.0;
+    }
+    if area > 0.0 && area.is_finite() {
+        sum / area
+    } else {
+        target
+    }
+}
+
 /// The `k` points on a shooting patch (corners `c` in boundary order) in an n-rooks
 /// pattern over the patch's (s, t) square, one point in each row and each column of a
 /// k x k grid (k = 1: the centre; k = 4: the rotated grid (1/8, 3/8), (3/8, 7/8),
@@ -515,5 +554,25 @@ mod tests {
             }
         }
         assert!(blocked_rays > rays / 50, "too few blocked rays to be a test: {blocked_rays} of {rays}");
+    }
+
+    #[test]
+    fn a_target_behind_the_plane_moves_to_the_centroid_of_the_shooter_part_in_front() {
+        let plane = Parallelogram::new(DVec3::ZERO, DVec3::X, DVec3::Y).unwrap();
+        // A unit square standing across z = 0 from z = -0.75 to 0.25: the part in front
+        // is 1 x 0.25, centred at z = 0.125.
+        let c = [
+            DVec3::new(2.0, 0.0, -0.75),
+            DVec3::new(2.0, 1.0, -0.75),
+            DVec3::new(2.0, 1.0, 0.25),
+            DVec3::new(2.0, 0.0, 0.25),
+        ];
+        let moved = target_in_front(&plane, &c, DVec3::new(2.0, 0.5, -0.25));
+        assert!((moved - DVec3::new(2.0, 0.5, 0.125)).length() < 1e-12, "{moved}");
+        // A target in front stays; a shooter wholly behind leaves it as it was.
+        let front = DVec3::new(2.0, 0.3, 0.1);
+        assert_eq!(target_in_front(&plane, &c, front), front);
+        let back = c.map(|p| p - DVec3::Z);
+        assert_eq!(target_in_front(&plane, &back, DVec3::new(2.0, 0.5, -1.0)), DVec3::new(2.0, 0.5, -1.0));
     }
 }
