@@ -688,3 +688,33 @@ fn a_shooter_straddling_the_receiving_plane_is_not_shadowed_from_behind_it() {
         assert_eq!(rays, open, "{elements:?}");
     }
 }
+
+#[test]
+fn an_element_partly_under_an_occluder_is_partly_lit() {
+    // One patch of 2 x 2 elements under a distant lamp; just above it a plate covers
+    // x < 0.3, 60% of the first column of elements and their centres. The rays leave
+    // from across each element, so those elements get a share of the open value near
+    // their uncovered fraction (0.4), not the 0 of their centre; the second column is
+    // lit in full.
+    let emitter = "{{-2 -2 3} {-2 3 3} {3 -2 3}}";
+    let receiver = "{{0 0 0} {1 0 0} {0 1 0}}";
+    let plate = "gn_model plate recsurface {{-1 -1 0.01} {0.3 -1 0.01} {-1 2 0.01}} material black";
+    let shoot = |shadows: u32, extra: &str| {
+        let src = pair_script(emitter, receiver, 1, shadows, extra)
+            .replace("subdivide 1 1 material grey", "subdivide 1 1 elements 2 2 material grey");
+        let scene = scene(&src);
+        let mesh = Mesh::new(&scene);
+        let mut solver = Solver::new(&scene, &mesh);
+        solver.shoot(mesh.surfaces[0].first_patch as usize);
+        let r = &mesh.surfaces[1];
+        solver.receiver_radiosity()[r.first_receiver as usize..][..4].iter().map(|b| b.x).collect::<Vec<_>>()
+    };
+    let (open, covered) = (shoot(0, ""), shoot(4, plate));
+    for k in [0, 2] {
+        let share = covered[k] / open[k];
+        assert!((0.25..=0.65).contains(&share), "element {k}: {share} of the open value");
+    }
+    for k in [1, 3] {
+        assert_eq!(covered[k], open[k], "element {k}");
+    }
+}

@@ -173,7 +173,7 @@ const BAND_ROWS: u32 = 8;
 const BAND_GRAIN: usize = 4096;
 /// Patches per chunk of the gathering step (fixed, so reductions do not depend on
 /// threads).
-const PATCH_CHUNK: usize = 8192;
+const PATCH_CHUNK: usize = 128;
 /// Finest level of a shooting patch's hierarchy (level L cuts it into up to 2^L x 2^L
 /// blocks of elements).
 const MAX_LEVEL: usize = 4;
@@ -236,6 +236,10 @@ struct Receiving {
     /// The shot's ray targets as this surface's receivers aim at them: those behind its
     /// plane moved onto the part of the shooter in front (`target_in_front`).
     targets: [DVec3; 4],
+    /// The targets and the shooter's normal in the surface's frame, to weight each ray
+    /// by the light it stands for.
+    targets_local: [DVec3; 4],
+    shooter_normal: DVec3,
 }
 
 /// A block of the shooting patch's elements, shooting as one polygon.
@@ -582,6 +586,8 @@ impl<'m> Solver<'m> {
                     *target = visibility::target_in_front(&sm.shape, &corners, *target);
                 }
                 rec.targets = targets;
+                rec.targets_local = targets.map(|t| info.frame.local(t));
+                rec.shooter_normal = info.frame.local_dir(normal);
                 let targets = &targets[..count];
                 for &o in self.occluders.candidates(r) {
                     let occluder = &mesh.surfaces[o as usize].shape;
@@ -1216,11 +1222,39 @@ impl ShotContext<'_> {
                         }
                         let power = shooter.blocks[0].power;
                         let weights = self.target_weights(sm);
+                        let mut v = [0.0; LANES];
+                        if sm.has_elements && matches!(view, View::Partial(_) | View::Trace) {
+                            // Each ray stands for the light of its part of the shooter: its
+                            // weight times its point-to-point form factor, cos cos / r^2
+                            // (Wallace, Elmquist and Haines 1989). Light from a shooter seen
+                            // at a grazing angle comes mostly from its parts far from the
+                            // receiving plane; equal weights would let the rest decide.
+                            let ns = rec.shooter_normal;
+                            let (mut num, mut den, mut plain) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+                            for (k, q) in rec.targets_local.iter().enumerate() {
+                                for l in 0..LANES {
+                                    let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z);
+                                    let r2 = dx * dx + dy * dy + dz * dz;
+                                    let cs = -(dx * ns.x + dy * ns.y + dz * ns.z);
+                                    let a = weights[k] * dz.max(0.0) * cs.max(0.0) / (r2 * r2);
+                                    num[l] += a * vr[k][l];
+                                    den[l] += a;
+                                    plain[l] += weights[k] * vr[k][l];
+                                }
+                            }
+                            for l in 0..LANES {
+                                v[l] = if den[l] > 0.0 { num[l] / den[l] } else { plain[l] };
+                            }
+                        } else {
+                            for l in 0..LANES {
+                                v[l] = weights[0] * vr[0][l]
+                                    + weights[1] * vr[1][l]
+                                    + weights[2] * vr[2][l]
+                                    + weights[3] * vr[3][l];
+                            }
+                        }
                         for l in 0..LANES {
-                            let v = weights[0] * vr[0][l]
-                                + weights[1] * vr[1][l]
-                                + weights[2] * vr[2][l]
-                                + weights[3] * vr[3][l];
+                            let v = v[l];
                             let fv = f[l] * v;
                             delta[0][l] = power.x * fv;
                             delta[1][l] = power.y * fv;
@@ -1326,12 +1360,36 @@ impl ShotContext<'_> {
         }
     }
 
+    /// Per ray target, where its rays leave a receiver, relative to it in (s, t): for
+    /// element centres, spread over the element (`visibility::origin_offsets`); vertices
+    /// are points.
+    #[inline(always)]
+    fn origin_offsets(&self, sm: &SurfaceMesh) -> [(f64, f64); 4] {
+        if !sm.has_elements || sm.vertex_receivers {
+            return [(0.0, 0.0); 4];
+        }
+        let (cols, rows) = sm.element_grid();
+        visibility::origin_offsets(self.shooter.sample_count).map(|(a, b)| (a / f64::from(cols), b / f64::from(rows)))
+    }
+
     /// The (s, t) box of a tile's ray origins.
     #[inline(always)]
     fn origin_box(&self, sm: &SurfaceMesh, tile: &Tile) -> (f64, f64, f64, f64) {
         let (c1, r1) = (tile.col0 + tile.ncol - 1, tile.row0 + tile.nrow - 1);
         if sm.has_elements || self.rays <= 1 {
-            (sm.receiver_s(tile.col0), sm.receiver_s(c1), sm.receiver_t(tile.row0), sm.receiver_t(r1))
+            // Element centres' rays leave from within half an element of them.
+            let (cols, rows) = sm.element_grid();
+            let (hs, ht) = if sm.has_elements && !sm.vertex_receivers {
+                (0.5 / f64::from(cols), 0.5 / f64::from(rows))
+            } else {
+                (0.0, 0.0)
+            };
+            (
+                sm.receiver_s(tile.col0) - hs,
+                sm.receiver_s(c1) + hs,
+                sm.receiver_t(tile.row0) - ht,
+                sm.receiver_t(r1) + ht,
+            )
         } else {
             (
                 corner_coord(tile.col0, sm.u),
@@ -1403,24 +1461,23 @@ impl ShotContext<'_> {
         };
         let (nc, nr) = (tile.ncol as usize, tile.nrow as usize);
         if sm.has_elements {
-            let mut ss = [0.0; LANES];
-            for (l, s) in ss.iter_mut().enumerate() {
-                *s = sm.receiver_s(tile.col0 + (l as u32).min(tile.ncol - 1));
+            // Per target, the row's ray origins.
+            let offsets = self.origin_offsets(sm);
+            let mut ss = [[0.0; LANES]; 4];
+            for (k, row) in ss.iter_mut().enumerate() {
+                for (l, s) in row.iter_mut().enumerate() {
+                    *s = sm.receiver_s(tile.col0 + (l as u32).min(tile.ncol - 1)) + offsets[k].0;
+                }
             }
             for (r, vr) in vis.iter_mut().enumerate().take(nr) {
                 let t = sm.receiver_t(tile.row0 + r as u32);
+                let mut block = |sh: &Shadow| {
+                    let k = usize::from(sh.target);
+                    sh.block_row(&ss[k], t + offsets[k].1, &mut vr[k]);
+                };
                 match list {
-                    Vec16::Some(ix) => {
-                        for &i in ix {
-                            let sh = &shadows[i as usize];
-                            sh.block_row(&ss, t, &mut vr[usize::from(sh.target)]);
-                        }
-                    }
-                    Vec16::All => {
-                        for sh in shadows {
-                            sh.block_row(&ss, t, &mut vr[usize::from(sh.target)]);
-                        }
-                    }
+                    Vec16::Some(ix) => ix.iter().for_each(|&i| block(&shadows[i as usize])),
+                    Vec16::All => shadows.iter().for_each(block),
                 }
             }
         } else if self.rays <= 1 {
@@ -1473,14 +1530,15 @@ impl ShotContext<'_> {
                     let k = shooter.sample_count;
                     let w = visibility::equal_weights(k);
                     let weights = if shooter.weights[..k].iter().sum::<f64>() > 0.0 { &shooter.weights } else { &w };
-                    visibility::unblocked_weight(
-                        self.mesh,
-                        candidates,
-                        sm.receiver_point(i, j),
-                        &targets[..k],
-                        &weights[..k],
-                        cache,
-                    )
+                    let offsets = self.origin_offsets(sm);
+                    let (s, t) = (sm.receiver_s(i), sm.receiver_t(j));
+                    (0..k)
+                        .map(|q| {
+                            let origin = sm.shape.point(s + offsets[q].0, t + offsets[q].1);
+                            let (target, weight) = (&targets[q..q + 1], &weights[q..q + 1]);
+                            visibility::unblocked_weight(self.mesh, candidates, origin, target, weight, cache)
+                        })
+                        .sum()
                 } else if self.rays <= 1 {
                     visibility::unblocked_fraction(self.mesh, candidates, &[sm.receiver_point(i, j)], targets[0], cache)
                 } else {

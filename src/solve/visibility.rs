@@ -148,12 +148,27 @@ pub fn target_in_front(plane: &Parallelogram, c: &[DVec3; 4], target: DVec3) -> 
     }
 }
 
+/// Where the ray to each of `k` targets leaves an element, relative to its centre, in
+/// element sizes along (s, t): the n-rooks pattern of [`shooter_samples`] over the
+/// element. So the rays sample the element's area as well as the shooter's, and an
+/// element half covered by an occluder is about half lit.
+pub fn origin_offsets(k: usize) -> [(f64, f64); 4] {
+    let k = k.clamp(1, 4);
+    let mut out = [(0.0, 0.0); 4];
+    for (i, &j) in ROOKS[k - 1].iter().enumerate() {
+        out[i] = ((i as f64 + 0.5) / k as f64 - 0.5, (j as f64 + 0.5) / k as f64 - 0.5);
+    }
+    out
+}
+
+/// Rows of the k x k n-rooks patterns, k = 1 to 4.
+const ROOKS: [&[usize]; 4] = [&[0], &[0, 1], &[0, 2, 1], &[1, 3, 0, 2]];
+
 /// The `k` points on a shooting patch (corners `c` in boundary order) in an n-rooks
 /// pattern over the patch's (s, t) square, one point in each row and each column of a
 /// k x k grid (k = 1: the centre; k = 4: the rotated grid (1/8, 3/8), (3/8, 7/8),
 /// (5/8, 1/8), (7/8, 5/8)).
 pub fn shooter_samples(k: u8, c: &[DVec3; 4]) -> ([DVec3; 4], usize) {
-    const ROOKS: [&[usize]; 4] = [&[0], &[0, 1], &[0, 2, 1], &[1, 3, 0, 2]];
     let k = usize::from(k.clamp(1, 4));
     let (o, es, et) = (c[0], c[1] - c[0], c[3] - c[0]);
     let mut out = [DVec3::ZERO; 4];
