@@ -28,8 +28,9 @@
 //!   size, element by element. Patches that reflect nothing are not overshot: no light
 //!   comes back to them, so their debt would only cost shots.
 //! - Coarse shots: once the unshot power is below `COARSE_BELOW` of the emitted power, in
-//!   scenes of many patches holding several elements each, shots are received at patch
-//!   centres and spread evenly over each patch's elements.
+//!   scenes of many patches holding several elements each, shots are received at the
+//!   centres of each patch's quarters only, each standing for the elements of its
+//!   quarter.
 //!
 //! The solve stops when the unshot power is at most `threshold` x the emitted power,
 //! after `max_shots`, or when cancelled.
@@ -186,9 +187,10 @@ const FAR_TILE: f64 = 2.0;
 /// Shadows a tile keeps at most; with more it keeps its surface's whole list.
 const MAX_TILE_SHADOWS: usize = 64;
 /// Once the unshot power is below this fraction of the emitted power, shots are
-/// received at the patch centres only and spread evenly over each patch's elements: the
-/// light still to come is a small, smooth remainder whose detail within a patch no
-/// longer shows, and such a shot costs patches, not elements. Only where patches hold
+/// received at the centres of each patch's quarters only (`coarse_grid`), each standing
+/// for its quarter's elements: the light still to come is a small, smooth remainder
+/// whose detail within a patch no longer shows, and such a shot costs four receivers a
+/// patch, not its elements. Only where patches hold
 /// several elements (`COARSE_ELEMENTS` on average: else a shot costs little more) and
 /// are many (`COARSE_PATCHES`: few patches are too large to stand for their elements).
 const COARSE_BELOW: f64 = 0.02;
@@ -326,15 +328,15 @@ pub struct Solver<'m> {
     receiver_radiosity: Channels,
     /// Per receiver: what the last shot added (valid on the surfaces that received it).
     delta: Channels,
-    /// Coarse shots: per surface its patch grid as receivers (patch centres), the bands
-    /// over them, what the last coarse shot added per patch, and a scratch buffer.
+    /// Coarse shots: per surface its coarse receivers (the centres of each patch's
+    /// quarters: `coarse_grid`), the bands over them, and what the last coarse shot
+    /// added to each.
     coarse_surfaces: Vec<SurfaceMesh>,
     coarse_bands: Vec<Band>,
     coarse_delta: Channels,
-    coarse_scratch: Channels,
-    /// Per patch: what coarse shots added, not yet in `receiver_radiosity` (spread over
-    /// the patch's receivers when they are read).
-    pending: Vec<DVec3>,
+    /// Per coarse receiver: what coarse shots added, not yet in `receiver_radiosity`
+    /// (added to the receivers in its quarter of the patch when they are read).
+    pending: Channels,
     surfaces: Vec<SurfaceInfo>,
     bands: Vec<Band>,
     /// Per chunk of patches, its first element.
@@ -390,23 +392,15 @@ impl<'m> Solver<'m> {
             bounds = bounds.union(info.bounds);
         }
         let chunk_elements = (0..n.div_ceil(PATCH_CHUNK)).map(|c| first_element(mesh, c * PATCH_CHUNK)).collect();
-        let coarse_surfaces: Vec<SurfaceMesh> = mesh
-            .surfaces
-            .iter()
-            .map(|sm| SurfaceMesh {
-                elements: [1, 1],
-                vertex_receivers: false,
-                first_element: sm.first_patch,
-                first_receiver: sm.first_patch,
-                ..sm.clone()
-            })
-            .collect();
+        let coarse_surfaces = coarse_grid(mesh);
+        let coarse_count = coarse_surfaces.iter().map(SurfaceMesh::receiver_count).sum();
         let mut coarse_bands = Vec::new();
         for (s, sm) in coarse_surfaces.iter().enumerate() {
+            let (cols, rows) = sm.receiver_grid();
             let mut row0 = 0;
-            while row0 < sm.v {
-                let band_rows = BAND_ROWS.min(sm.v - row0);
-                let start = sm.first_receiver as usize + row0 as usize * sm.u as usize;
+            while row0 < rows {
+                let band_rows = BAND_ROWS.min(rows - row0);
+                let start = sm.first_receiver as usize + row0 as usize * cols as usize;
                 coarse_bands.push(Band { surface: s as u32, row0, rows: band_rows, start });
                 row0 += band_rows;
             }
@@ -427,9 +421,8 @@ impl<'m> Solver<'m> {
             delta: Channels::zeros(mesh.receiver_count()),
             coarse_surfaces,
             coarse_bands,
-            coarse_delta: Channels::zeros(n),
-            coarse_scratch: Channels::zeros(n),
-            pending: vec![DVec3::ZERO; n],
+            coarse_delta: Channels::zeros(coarse_count),
+            pending: Channels::zeros(coarse_count),
             receiving: vec![Receiving::default(); mesh.surfaces.len()],
             surfaces,
             bands,
@@ -465,7 +458,7 @@ impl<'m> Solver<'m> {
     /// Radiosity per receiver so far (patch centres, or element vertices on surfaces
     /// with `elements`).
     pub fn receiver_radiosity(&self) -> Vec<DVec3> {
-        receivers_with_pending(self.mesh, &self.receiver_radiosity, &self.pending)
+        receivers_with_pending(self.mesh, &self.receiver_radiosity, &self.coarse_surfaces, &self.pending)
     }
 
     /// Unshot radiosity per patch (negative where overshooting sent more than came in).
@@ -621,7 +614,7 @@ impl<'m> Solver<'m> {
             kernel: self.kernel,
         };
         let (c, d, bands) = if coarse {
-            (&mut self.coarse_scratch, &mut self.coarse_delta, &self.coarse_bands)
+            (&mut self.pending, &mut self.coarse_delta, &self.coarse_bands)
         } else {
             (&mut self.receiver_radiosity, &mut self.delta, &self.bands)
         };
@@ -715,13 +708,18 @@ impl<'m> Solver<'m> {
     /// `None`: no shot, only the unshot total and the next shooter are computed).
     fn gather(&mut self, shot: Option<usize>, coarse: bool) {
         let delta = if coarse { &self.coarse_delta } else { &self.delta };
-        let ctx = GatherContext { mesh: self.mesh, receiving: &self.receiving, delta, shot: shot.is_some(), coarse };
+        let ctx = GatherContext {
+            mesh: self.mesh,
+            receiving: &self.receiving,
+            delta,
+            shot: shot.is_some(),
+            coarse: coarse.then_some(&self.coarse_surfaces[..]),
+        };
         let u = &mut self.element_unshot;
         let out = GatherSlices {
             radiosity: &mut self.radiosity,
             unshot: &mut self.unshot,
             power: &mut self.patch_power,
-            pending: &mut self.pending,
             ur: &mut u.r,
             ug: &mut u.g,
             ub: &mut u.b,
@@ -774,7 +772,8 @@ impl<'m> Solver<'m> {
             receiver_updates: self.receiver_updates,
             stop,
         };
-        let receiver_radiosity = receivers_with_pending(self.mesh, &self.receiver_radiosity, &self.pending);
+        let receiver_radiosity =
+            receivers_with_pending(self.mesh, &self.receiver_radiosity, &self.coarse_surfaces, &self.pending);
         Solution { radiosity: self.radiosity, receiver_radiosity, stats }
     }
 }
@@ -812,29 +811,53 @@ fn surface_info(sm: &SurfaceMesh, reflect: DVec3, emission: DVec3) -> SurfaceInf
     }
 }
 
-/// Per receiver: `radiosity` plus what coarse shots left `pending` per patch (a patch's
-/// to each of its element centres; to an element vertex, the mean over the patches
-/// sharing it).
-fn receivers_with_pending(mesh: &Mesh, radiosity: &Channels, pending: &[DVec3]) -> Vec<DVec3> {
+/// Per surface, its coarse receivers: the centres of each patch's quarters (halves, for
+/// a patch one element wide), numbered after each other.
+fn coarse_grid(mesh: &Mesh) -> Vec<SurfaceMesh> {
+    let mut next = 0;
+    mesh.surfaces
+        .iter()
+        .map(|sm| {
+            let coarse = SurfaceMesh {
+                elements: sm.elements.map(|k| k.min(2)),
+                vertex_receivers: false,
+                first_element: next,
+                first_receiver: next,
+                ..sm.clone()
+            };
+            next += coarse.receiver_count() as u32;
+            coarse
+        })
+        .collect()
+}
+
+/// The coarse receiver (of `coarse`, surface `sm`'s coarse grid) standing for element
+/// (i, j) of the surface's element grid: the one in its patch's quarter.
+#[inline(always)]
+fn coarse_receiver(sm: &SurfaceMesh, coarse: &SurfaceMesh, i: u32, j: u32) -> usize {
+    let ([m, n], [cm, cn]) = (sm.elements, coarse.elements);
+    coarse.receiver((i / m) * cm + (i % m) * cm / m, (j / n) * cn + (j % n) * cn / n)
+}
+
+/// Per receiver: `radiosity` plus what coarse shots left `pending` (per coarse receiver:
+/// an element centre takes its quarter's, a vertex the mean of the quarters around it).
+fn receivers_with_pending(mesh: &Mesh, radiosity: &Channels, coarse: &[SurfaceMesh], pending: &Channels) -> Vec<DVec3> {
     let mut out = radiosity.to_vec();
-    if pending.iter().all(|p| *p == DVec3::ZERO) {
+    if pending.r.iter().chain(&pending.g).chain(&pending.b).all(|p| *p == 0.0) {
         return out;
     }
-    for sm in &mesh.surfaces {
+    for (sm, csm) in mesh.surfaces.iter().zip(coarse) {
         let (cols, rows) = sm.receiver_grid();
-        let [m, n] = sm.elements;
-        let patch = |pi: u32, pj: u32| pending[sm.patch(pi.min(sm.u - 1), pj.min(sm.v - 1))];
+        let (ecols, erows) = sm.element_grid();
+        let at = |i: u32, j: u32| pending.get(coarse_receiver(sm, csm, i.min(ecols - 1), j.min(erows - 1)));
         for j in 0..rows {
             for i in 0..cols {
                 let add = if sm.vertex_receivers {
-                    // Vertex (i, j) lies in the patches around it.
-                    let is =
-                        if i % m == 0 && i > 0 && i < cols - 1 { [i / m - 1, i / m] } else { [i.min(cols - 2) / m; 2] };
-                    let js =
-                        if j % n == 0 && j > 0 && j < rows - 1 { [j / n - 1, j / n] } else { [j.min(rows - 2) / n; 2] };
-                    0.25 * (patch(is[0], js[0]) + patch(is[1], js[0]) + patch(is[0], js[1]) + patch(is[1], js[1]))
+                    // Vertex (i, j) is a corner of the elements (i - 1 or i, j - 1 or j).
+                    let (i0, j0) = (i.saturating_sub(1), j.saturating_sub(1));
+                    0.25 * (at(i0, j0) + at(i, j0) + at(i0, j) + at(i, j))
                 } else {
-                    patch(i / m, j / n)
+                    at(i, j)
                 };
                 out[sm.first_receiver as usize + (j * cols + i) as usize] += add;
             }
@@ -949,8 +972,8 @@ struct GatherContext<'a> {
     receiving: &'a [Receiving],
     delta: &'a Channels,
     shot: bool,
-    /// `delta` is per patch (a coarse shot).
-    coarse: bool,
+    /// A coarse shot: `delta` is per coarse receiver of these surfaces.
+    coarse: Option<&'a [SurfaceMesh]>,
 }
 
 /// A run of chunks of patches, with their elements' unshot radiosity.
@@ -958,7 +981,6 @@ struct GatherSlices<'a> {
     radiosity: &'a mut [DVec3],
     unshot: &'a mut [DVec3],
     power: &'a mut [f64],
-    pending: &'a mut [DVec3],
     ur: &'a mut [f64],
     ug: &'a mut [f64],
     ub: &'a mut [f64],
@@ -976,15 +998,12 @@ fn gather_chunks(ctx: &GatherContext, chunk_elements: &[usize], out: GatherSlice
         let (r1, r2) = out.radiosity.split_at_mut(patch_split);
         let (u1, u2) = out.unshot.split_at_mut(patch_split);
         let (p1, p2) = out.power.split_at_mut(patch_split);
-        let (q1, q2) = out.pending.split_at_mut(patch_split);
         let (ur1, ur2) = out.ur.split_at_mut(element_split);
         let (ug1, ug2) = out.ug.split_at_mut(element_split);
         let (ub1, ub2) = out.ub.split_at_mut(element_split);
         let (c1, c2) = out.chunks.split_at_mut(mid);
-        let a =
-            GatherSlices { radiosity: r1, unshot: u1, power: p1, pending: q1, ur: ur1, ug: ug1, ub: ub1, chunks: c1 };
-        let b =
-            GatherSlices { radiosity: r2, unshot: u2, power: p2, pending: q2, ur: ur2, ug: ug2, ub: ub2, chunks: c2 };
+        let a = GatherSlices { radiosity: r1, unshot: u1, power: p1, ur: ur1, ug: ug1, ub: ub1, chunks: c1 };
+        let b = GatherSlices { radiosity: r2, unshot: u2, power: p2, ur: ur2, ug: ug2, ub: ub2, chunks: c2 };
         rayon::join(
             || gather_chunks(ctx, chunk_elements, a, first),
             || gather_chunks(ctx, chunk_elements, b, first + mid),
@@ -992,9 +1011,9 @@ fn gather_chunks(ctx: &GatherContext, chunk_elements: &[usize], out: GatherSlice
         return;
     }
     if count == 1 {
-        let GatherSlices { radiosity, unshot, power, pending, ur, ug, ub, chunks } = out;
+        let GatherSlices { radiosity, unshot, power, ur, ug, ub, chunks } = out;
         let first_element = chunk_elements[first];
-        let patches = [radiosity, unshot, pending];
+        let patches = [radiosity, unshot];
         chunks[0] = gather_chunk(ctx, first * PATCH_CHUNK, first_element, patches, power, [ur, ug, ub]);
     }
 }
@@ -1005,7 +1024,7 @@ fn gather_chunk(
     ctx: &GatherContext,
     first_patch: usize,
     first_element: usize,
-    [radiosity, unshot, pending]: [&mut [DVec3]; 3],
+    [radiosity, unshot]: [&mut [DVec3]; 2],
     power: &mut [f64],
     [ur, ug, ub]: [&mut [f64]; 3],
 ) -> ChunkPower {
@@ -1039,17 +1058,20 @@ fn gather_chunk(
                 // The patch's unshot power, element by element (overshooting can leave
                 // elements of both signs, which a patch mean would hide).
                 let mut size = 0.0;
-                if ctx.coarse {
-                    // The patch centre's share, spread evenly over the elements.
-                    sum = d.get(q) * per_patch as f64;
-                    let inc = d.get(q);
-                    for e in e0..e0 + per_patch {
-                        ur[e] += inc.x;
-                        ug[e] += inc.y;
-                        ub[e] += inc.z;
-                        size += ur[e].abs() + ug[e].abs() + ub[e].abs();
+                if let Some(coarse) = ctx.coarse {
+                    // Each element: its quarter's coarse receiver.
+                    let csm = &coarse[s];
+                    for j in 0..n {
+                        for i in 0..m {
+                            let inc = d.get(coarse_receiver(sm, csm, pi * m + i, pj * n + j));
+                            let e = e0 + (j * m + i) as usize;
+                            ur[e] += inc.x;
+                            ug[e] += inc.y;
+                            ub[e] += inc.z;
+                            size += ur[e].abs() + ug[e].abs() + ub[e].abs();
+                            sum += inc;
+                        }
                     }
-                    pending[q - first_patch] += inc;
                 } else if sm.vertex_receivers {
                     // Each element: the mean of its four vertices.
                     let base = sm.receiver(pi * m, pj * n);
@@ -1622,4 +1644,43 @@ fn corner_coord(i: u32, cells: u32) -> f64 {
     let cells = f64::from(cells);
     let inset = visibility::CORNER_INSET / cells;
     (f64::from(i) / cells).clamp(inset, 1.0 - inset)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Limits;
+
+    #[test]
+    fn coarse_receivers_split_each_patch_into_quarters_that_its_elements_fill() {
+        let src = "gn_material m radiosity reflect 0.5 0.5 0.5\n\
+                   gn_material e radiosity reflect 0 0 0 emission 1 1 1\n\
+                   gn_model a recsurface {{0 0 0} {1 0 0} {0 1 0}} subdivide 2 1 elements 3 2 material m\n\
+                   gn_model b recsurface {{0 0 1} {0 1 1} {1 0 1}} subdivide 1 3 elements 1 1 material e\n\
+                   gn_camera c eye 0 0 -5 lookat 0 0 0\ngn_render c\n";
+        let scene = Scene::from_script(src, &Limits::default()).expect("a valid scene");
+        let mesh = Mesh::new(&scene);
+        let coarse = coarse_grid(&mesh);
+        // Quarters: min(2, m) x min(2, n) per patch, numbered surface after surface.
+        assert_eq!(coarse.iter().map(SurfaceMesh::receiver_count).collect::<Vec<_>>(), [2 * 2 * 2, 3]);
+        assert_eq!((coarse[0].first_receiver, coarse[1].first_receiver), (0, 8));
+        for (sm, csm) in mesh.surfaces.iter().zip(&coarse) {
+            let (cols, rows) = sm.element_grid();
+            let mut used = vec![0; csm.receiver_count()];
+            for j in 0..rows {
+                for i in 0..cols {
+                    let k = coarse_receiver(sm, csm, i, j);
+                    let local = k - csm.first_receiver as usize;
+                    let (ci, cj) = (
+                        (local % csm.receiver_grid().0 as usize) as u32,
+                        (local / csm.receiver_grid().0 as usize) as u32,
+                    );
+                    // In the element's own patch.
+                    assert_eq!((ci / csm.elements[0], cj / csm.elements[1]), (i / sm.elements[0], j / sm.elements[1]));
+                    used[local] += 1;
+                }
+            }
+            assert!(used.iter().all(|&n| n > 0), "every quarter stands for some elements: {used:?}");
+        }
+    }
 }
