@@ -718,3 +718,33 @@ fn an_element_partly_under_an_occluder_is_partly_lit() {
         assert_eq!(covered[k], open[k], "element {k}");
     }
 }
+
+/// Howell B-3 composed: the form factor from a point at (x, y, 0), facing +z, to the
+/// parallel rectangle [x0, x1] x [y0, y1] at height c (signed corner sums).
+fn point_to_parallel_rectangle(x: f64, y: f64, [x0, x1, y0, y1]: [f64; 4], c: f64) -> f64 {
+    let g = |a: f64, b: f64| a.signum() * b.signum() * corner_parallel(a.abs(), b.abs(), c);
+    g(x1 - x, y1 - y) - g(x0 - x, y1 - y) - g(x1 - x, y0 - y) + g(x0 - x, y0 - y)
+}
+
+#[test]
+fn every_element_of_a_large_receiver_gets_its_closed_form_point_form_factor() {
+    // A 4 x 4 plate of 2 x 2 patches of 16 x 16 elements under a unit emitter 3 above
+    // one corner: most tiles of receivers are far from the emitter for their size, so
+    // their form factors are interpolated from eight exact ones. Every element, with
+    // and without shadow rays, must still match the closed form within 0.05%.
+    let emitter = "{{0 0 3} {0 1 3} {1 0 3}}";
+    let receiver = "{{-2 -2 0} {2 -2 0} {-2 2 0}}";
+    for shadows in [0, 4] {
+        let src = pair_script_elements(emitter, receiver, 2, 16, "centres", shadows, "");
+        let (_, _, values) = receiver_form_factors_elements(&src);
+        assert_eq!(values.len(), 32 * 32);
+        let mut worst: f64 = 0.0;
+        for (k, v) in values.iter().enumerate() {
+            let (i, j) = ((k % 32) as f64, (k / 32) as f64);
+            let (x, y) = (-2.0 + (i + 0.5) / 8.0, -2.0 + (j + 0.5) / 8.0);
+            let exact = point_to_parallel_rectangle(x, y, [0.0, 1.0, 0.0, 1.0], 3.0);
+            worst = worst.max((v - exact).abs() / exact);
+        }
+        assert!(worst <= 5e-4, "shadows {shadows}: worst relative error {worst:.2e}");
+    }
+}

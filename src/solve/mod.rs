@@ -181,9 +181,11 @@ const MAX_LEVEL: usize = 4;
 /// A block of a shooting patch shoots as one polygon to receivers at least this many
 /// times its size away; nearer receivers see finer blocks.
 const NEAR: f64 = 3.0;
-/// A tile in no shadow at least this many times its diagonal from the shooter has its
-/// form factors interpolated from eight exact ones (`serendipity`).
-const FAR_TILE: f64 = 2.0;
+/// A tile at least this many times its diagonal from the shooter (which must be wholly
+/// in front of its plane) has its form factors interpolated from eight exact ones: their
+/// ratios to the point-to-point form factor, by `serendipity` (within 0.03% of the
+/// closed form in `tests/solver.rs`).
+const FAR_TILE: f64 = 1.5;
 /// Shadows a tile keeps at most; with more it keeps its surface's whole list.
 const MAX_TILE_SHADOWS: usize = 64;
 /// Once the unshot power is below this fraction of the emitted power, shots are
@@ -242,6 +244,12 @@ struct Receiving {
     /// by the light it stands for.
     targets_local: [DVec3; 4],
     shooter_normal: DVec3,
+    /// The shooter's centre in the surface's frame and its area, for the point-to-point
+    /// form factor far tiles interpolate against, and whether it is wholly in front of
+    /// the surface's plane (else its form factor is clipped, and not interpolated).
+    shooter_center: DVec3,
+    shooter_area: f64,
+    unclipped: bool,
 }
 
 /// A block of the shooting patch's elements, shooting as one polygon.
@@ -581,6 +589,9 @@ impl<'m> Solver<'m> {
                 rec.targets = targets;
                 rec.targets_local = targets.map(|t| info.frame.local(t));
                 rec.shooter_normal = info.frame.local_dir(normal);
+                rec.shooter_center = info.frame.local(shot.center);
+                rec.shooter_area = mesh.patch_area[shooter];
+                rec.unclipped = corners.iter().all(|&c| info.frame.local(c).z > 1e-6 * self.scale);
                 let targets = &targets[..count];
                 for &o in self.occluders.candidates(r) {
                     let occluder = &mesh.surfaces[o as usize].shape;
@@ -1208,26 +1219,18 @@ impl ShotContext<'_> {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
             }
             let s_end = ss[LANES - 1];
-            let far = matches!(view, View::Clear) && self.far_tile(sm, &tile, &ss, rec.levels);
-            // A far tile in no shadow: the form factor varies smoothly over it, so eight
-            // exact values (its corners and edge midpoints) give the rest by quadratic
-            // serendipity interpolation, at an eighth of the kernel's work.
-            let nodes = if far { self.tile_nodes(sm, info, &tile, &ss, polygons) } else { None };
+            // A tile far from the shooter for its size sees it as one polygon whose form
+            // factor varies smoothly over the tile (shadows or not: visibility is taken
+            // per receiver), so eight exact values (its corners and edge midpoints) give
+            // the rest by quadratic serendipity interpolation, at an eighth of the
+            // kernel's work.
+            let far = !matches!(view, View::Blocked) && self.far_tile(sm, &tile, &ss, rec.levels);
+            let nodes = if far { self.tile_nodes(sm, info, &tile, &ss, polygons, rec) } else { None };
+            let far = nodes.is_some();
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
                 let row = r * cols_us + col0 as usize;
                 let mut delta = [[0.0f64; LANES]; 3];
-                if let Some((f8, xi)) = &nodes {
-                    let t = sm.receiver_t(band.row0 + r as u32);
-                    let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
-                    let eta = 2.0 * (t - t0) / (t1 - t0) - 1.0;
-                    let power = shooter.blocks[0].power * self.target_weights(sm).iter().sum::<f64>();
-                    for l in 0..LANES {
-                        let f = serendipity(f8, xi[l], eta);
-                        delta[0][l] = power.x * f;
-                        delta[1][l] = power.y * f;
-                        delta[2][l] = power.z * f;
-                    }
-                } else if !matches!(view, View::Blocked) {
+                if !matches!(view, View::Blocked) {
                     let t = sm.receiver_t(band.row0 + r as u32);
                     let mut x = [0.0; LANES];
                     for l in 0..LANES {
@@ -1235,11 +1238,22 @@ impl ShotContext<'_> {
                     }
                     let y = [t * info.ty; LANES];
                     // The row's distance to the shooter picks the level of its blocks.
-                    let ends = [sm.shape.point(ss[0], t), sm.shape.point(s_end, t)];
-                    let level = shooter.level_for(box_distance(&Aabb::from_points(&ends), &shooter.bounds), rec.levels);
+                    let level = if far {
+                        0
+                    } else {
+                        let ends = [sm.shape.point(ss[0], t), sm.shape.point(s_end, t)];
+                        shooter.level_for(box_distance(&Aabb::from_points(&ends), &shooter.bounds), rec.levels)
+                    };
                     let mut f = [0.0; LANES];
                     if level == 0 {
-                        if let Some(poly) = &polygons[0] {
+                        if let Some((f8, xi)) = &nodes {
+                            let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
+                            let eta = 2.0 * (t - t0) / (t1 - t0) - 1.0;
+                            let point = point_form_factor(rec, &x, &y);
+                            for l in 0..LANES {
+                                f[l] = serendipity(f8, xi[l], eta) * point[l];
+                            }
+                        } else if let Some(poly) = &polygons[0] {
                             self.kernel.row(poly, &x, &y, &mut f);
                         }
                         let power = shooter.blocks[0].power;
@@ -1351,7 +1365,11 @@ impl ShotContext<'_> {
         tile: &Tile,
         ss: &[f64; LANES],
         polygons: &[Option<Polygon>],
+        rec: &Receiving,
     ) -> Option<([f64; LANES], [f64; LANES])> {
+        if !rec.unclipped {
+            return None;
+        }
         let poly = polygons[0].as_ref()?;
         let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
         let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
@@ -1365,6 +1383,15 @@ impl ShotContext<'_> {
         }
         let mut f = [0.0; LANES];
         self.kernel.row(poly, &x, &y, &mut f);
+        // Interpolate the ratio to the point-to-point form factor, which carries the
+        // fast 1 / r^4 and cosine variation: the ratio is nearly constant.
+        let point = point_form_factor(rec, &x, &y);
+        for (f, p) in f.iter_mut().zip(&point) {
+            if !(*p > 0.0 && f.is_finite()) {
+                return None;
+            }
+            *f /= p;
+        }
         let mut xi = [0.0; LANES];
         for (l, v) in xi.iter_mut().enumerate() {
             *v = 2.0 * (ss[l] - s0) / (s1 - s0) - 1.0;
@@ -1594,6 +1621,22 @@ fn band_avx2(ctx: &ShotContext, band: &Band, out: BandSlices) {
 /// midpoints.
 const SERENDIPITY: [(f64, f64); LANES] =
     [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (0.0, -1.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)];
+
+/// The point-to-point form factor from receivers (x, y) of a plane (its frame's
+/// coordinates) to the shooter as a point at its centre: A cos cos / (pi r^2).
+#[inline(always)]
+fn point_form_factor(rec: &Receiving, x: &[f64; LANES], y: &[f64; LANES]) -> [f64; LANES] {
+    let (c, n) = (rec.shooter_center, rec.shooter_normal);
+    let k = rec.shooter_area / std::f64::consts::PI;
+    let mut out = [0.0; LANES];
+    for l in 0..LANES {
+        let (dx, dy) = (c.x - x[l], c.y - y[l]);
+        let r2 = dx * dx + dy * dy + c.z * c.z;
+        let cs = -(dx * n.x + dy * n.y + c.z * n.z);
+        out[l] = k * c.z * cs / (r2 * r2);
+    }
+    out
+}
 
 /// The quadratic serendipity interpolant of the node values `f` at (xi, eta): exact for
 /// every quadratic, and for x^2 y and x y^2.
