@@ -1106,19 +1106,26 @@ fn gather_chunk(
                         }
                     }
                 } else {
-                    // Each element is its centre's receiver.
+                    // Each element is its centre's receiver: row by row, slices that
+                    // line up (so the loop vectorises).
                     let base = sm.receiver(pi * m, pj * n);
+                    let m = m as usize;
+                    let (mut sr, mut sg, mut sb) = (0.0, 0.0, 0.0);
                     for j in 0..n as usize {
-                        for i in 0..m as usize {
-                            let inc = d.get(base + j * cols + i);
-                            let e = e0 + j * m as usize + i;
-                            ur[e] += inc.x;
-                            ug[e] += inc.y;
-                            ub[e] += inc.z;
-                            size += ur[e].abs() + ug[e].abs() + ub[e].abs();
-                            sum += inc;
+                        let (k, e) = (base + j * cols, e0 + j * m);
+                        let (dr, dg, db) = (&d.r[k..k + m], &d.g[k..k + m], &d.b[k..k + m]);
+                        let (er, eg, eb) = (&mut ur[e..e + m], &mut ug[e..e + m], &mut ub[e..e + m]);
+                        for i in 0..m {
+                            er[i] += dr[i];
+                            eg[i] += dg[i];
+                            eb[i] += db[i];
+                            size += er[i].abs() + eg[i].abs() + eb[i].abs();
+                            sr += dr[i];
+                            sg += dg[i];
+                            sb += db[i];
                         }
                     }
+                    sum = DVec3::new(sr, sg, sb);
                 }
                 let inc = sum / per_patch as f64;
                 radiosity[q - first_patch] += inc;
@@ -1520,13 +1527,20 @@ impl ShotContext<'_> {
             }
             for (r, vr) in vis.iter_mut().enumerate().take(nr) {
                 let t = sm.receiver_t(tile.row0 + r as u32);
-                let mut block = |sh: &Shadow| {
-                    let k = usize::from(sh.target);
-                    sh.block_row(&ss[k], t + offsets[k].1, &mut vr[k]);
-                };
                 match list {
-                    Vec16::Some(ix) => ix.iter().for_each(|&i| block(&shadows[i as usize])),
-                    Vec16::All => shadows.iter().for_each(block),
+                    Vec16::Some(ix) => {
+                        for &i in ix {
+                            let sh = &shadows[i as usize];
+                            let k = usize::from(sh.target);
+                            sh.block_row(&ss[k], t + offsets[k].1, &mut vr[k]);
+                        }
+                    }
+                    Vec16::All => {
+                        for sh in shadows {
+                            let k = usize::from(sh.target);
+                            sh.block_row(&ss[k], t + offsets[k].1, &mut vr[k]);
+                        }
+                    }
                 }
             }
         } else if self.rays <= 1 {
