@@ -725,6 +725,7 @@ impl<'m> Solver<'m> {
             delta,
             shot: shot.is_some(),
             coarse: coarse.then_some(&self.coarse_surfaces[..]),
+            kernel: self.kernel,
         };
         let u = &mut self.element_unshot;
         let out = GatherSlices {
@@ -985,6 +986,8 @@ struct GatherContext<'a> {
     shot: bool,
     /// A coarse shot: `delta` is per coarse receiver of these surfaces.
     coarse: Option<&'a [SurfaceMesh]>,
+    /// The instruction set the element loops are compiled for.
+    kernel: Kernel,
 }
 
 /// A run of chunks of patches, with their elements' unshot radiosity.
@@ -1025,12 +1028,48 @@ fn gather_chunks(ctx: &GatherContext, chunk_elements: &[usize], out: GatherSlice
         let GatherSlices { radiosity, unshot, power, ur, ug, ub, chunks } = out;
         let first_element = chunk_elements[first];
         let patches = [radiosity, unshot];
-        chunks[0] = gather_chunk(ctx, first * PATCH_CHUNK, first_element, patches, power, [ur, ug, ub]);
+        let (p, e, u) = (first * PATCH_CHUNK, first_element, [ur, ug, ub]);
+        chunks[0] = match ctx.kernel {
+            // SAFETY: `Kernel::detect` chose these variants only where the CPU has the
+            // features.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => unsafe { gather_chunk_avx512(ctx, p, e, patches, power, u) },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { gather_chunk_avx2(ctx, p, e, patches, power, u) },
+            Kernel::Portable => gather_chunk(ctx, p, e, patches, power, u),
+        };
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+fn gather_chunk_avx512(
+    ctx: &GatherContext,
+    first_patch: usize,
+    first_element: usize,
+    patches: [&mut [DVec3]; 2],
+    power: &mut [f64],
+    unshot: [&mut [f64]; 3],
+) -> ChunkPower {
+    gather_chunk(ctx, first_patch, first_element, patches, power, unshot)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn gather_chunk_avx2(
+    ctx: &GatherContext,
+    first_patch: usize,
+    first_element: usize,
+    patches: [&mut [DVec3]; 2],
+    power: &mut [f64],
+    unshot: [&mut [f64]; 3],
+) -> ChunkPower {
+    gather_chunk(ctx, first_patch, first_element, patches, power, unshot)
 }
 
 /// One chunk of patches, from patch `first_patch` (whose first element is
 /// `first_element`).
+#[inline(always)]
 fn gather_chunk(
     ctx: &GatherContext,
     first_patch: usize,
@@ -1070,17 +1109,24 @@ fn gather_chunk(
                 // elements of both signs, which a patch mean would hide).
                 let mut size = 0.0;
                 if let Some(coarse) = ctx.coarse {
-                    // Each element: its quarter's coarse receiver.
+                    // Each quarter's elements: its coarse receiver's increment (the
+                    // quarters of `coarse_receiver`).
                     let csm = &coarse[s];
-                    for j in 0..n {
-                        for i in 0..m {
-                            let inc = d.get(coarse_receiver(sm, csm, pi * m + i, pj * n + j));
-                            let e = e0 + (j * m + i) as usize;
-                            ur[e] += inc.x;
-                            ug[e] += inc.y;
-                            ub[e] += inc.z;
-                            size += ur[e].abs() + ug[e].abs() + ub[e].abs();
-                            sum += inc;
+                    let [cm, cn] = csm.elements;
+                    for b in 0..cn {
+                        for a in 0..cm {
+                            let inc = d.get(csm.receiver(pi * cm + a, pj * cn + b));
+                            let (i0, i1) = ((a * m).div_ceil(cm), ((a + 1) * m).div_ceil(cm));
+                            for j in (b * n).div_ceil(cn)..((b + 1) * n).div_ceil(cn) {
+                                let e = e0 + (j * m) as usize;
+                                for e in e + i0 as usize..e + i1 as usize {
+                                    ur[e] += inc.x;
+                                    ug[e] += inc.y;
+                                    ub[e] += inc.z;
+                                    size += ur[e].abs() + ug[e].abs() + ub[e].abs();
+                                }
+                            }
+                            sum += inc * f64::from((i1 - i0) * (((b + 1) * n).div_ceil(cn) - (b * n).div_ceil(cn)));
                         }
                     }
                 } else if sm.vertex_receivers {
