@@ -9,6 +9,7 @@
 //!     cargo bench --bench gems -- given-all       # ... and the 30k and 100k (an hour)
 //!     cargo bench --bench gems -- agreement       # 30k with elements vs plain 30k (minutes)
 //!     cargo bench --bench gems -- frames          # what progress and frames cost a solve
+//!     cargo bench --bench gems -- frames --runs 25  # ... to a per cent or two (7 minutes)
 //!     cargo bench --bench gems -- memory          # peak memory per element, 100k elements
 //!     cargo bench --bench gems -- reference       # recompute the fine reference (40 min)
 //!
@@ -21,7 +22,8 @@ use std::time::Instant;
 
 use glam::DVec3;
 use gnrad::mesh::Mesh;
-use gnrad::render::{FrameObserver, Renderer};
+use gnrad::render::frames::{with_frame_thread, Backlog, Frames};
+use gnrad::render::{encode_png, encode_png_fast, FrameObserver, Image, Renderer};
 use gnrad::scene::{Limits, Scene};
 use gnrad::solve::{Cancel, Observer, Progress, Solution, SolveConfig, Solver};
 
@@ -138,6 +140,7 @@ fn elements(runs: usize, reference: &Option<HashMap<String, f64>>) -> Vec<(usize
     for name in [
         "gems-room-2k-e4.gn",
         "gems-room-10k-e4.gn",
+        "gems-room-30k-e12.gn",
         "gems-room-30k-e8.gn",
         "gems-room-30k-e4.gn",
         "gems-room-100k-e16.gn",
@@ -262,6 +265,36 @@ impl Observer for Copying {
     }
 }
 
+/// A frame sink like the service's: encode the PNG (the service then stores it).
+fn encode_sink(frames: &mut Vec<u64>) -> impl FnMut(u64, Image) + Send + '_ {
+    move |shots, image| {
+        let png = encode_png_fast(&image).expect("a frame encodes");
+        std::hint::black_box(png);
+        frames.push(shots);
+    }
+}
+
+/// The process's CPU time so far (user and system, all threads, exited ones too), s.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // The fields after the command name (in parentheses): utime and stime are the 12th
+    // and 13th, in clock ticks (100 a second).
+    let fields: Vec<&str> = stat.rsplit(')').next().unwrap_or("").split_whitespace().collect();
+    let ticks = |k: usize| fields.get(k).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+/// The best of `runs` timings of `f`.
+fn best_ms<R>(runs: usize, mut f: impl FnMut() -> R) -> f64 {
+    (0..runs.max(1))
+        .map(|_| {
+            let start = Instant::now();
+            std::hint::black_box(f());
+            start.elapsed().as_secs_f64() * 1e3
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 fn frames(runs: usize) {
     println!("== What progress reports and intermediate frames cost a solve (30k elements)");
     let scene = load("gems-room-30k-e8.gn");
@@ -269,25 +302,160 @@ fn frames(runs: usize) {
     let renderer = Renderer::new(&scene, &mesh);
     let base = SolveConfig::from_scene(&scene);
     let every = 100;
-    let time = |config: &SolveConfig, observer: &mut dyn Observer| {
-        (0..runs.max(1))
-            .map(|_| Solver::new(&scene, &mesh).run(config, observer, &Cancel::new()).stats.seconds)
-            .fold(f64::INFINITY, f64::min)
-    };
-    let plain = time(&base, &mut ());
-    let reporting = time(&base, &mut Reporting { lines: 0, last: String::new() });
     let snap = SolveConfig { snapshot_every: every, ..base.clone() };
-    let copying = time(&snap, &mut Copying { values: 0 });
-    let mut frames_seen = 0usize;
-    let mut observer = FrameObserver::new(&renderer, Some((64, 64)), |_, _| frames_seen += 1);
-    let rendering = time(&snap, &mut observer);
-    println!("frames/none                {plain:7.3} s");
-    println!("frames/progress every shot {reporting:7.3} s  ({:+.1}%)", 100.0 * (reporting / plain - 1.0));
-    println!("frames/snapshot every {every}  {copying:7.3} s  ({:+.1}%)", 100.0 * (copying / plain - 1.0));
+    let small = Some((64, 64));
+    // Once per job, before the solve: the view plans (one ray-cast image each).
+    let start = Instant::now();
+    let plan_small = Frames::new(&renderer, small);
+    let small_ms = start.elapsed().as_secs_f64() * 1e3;
+    let start = Instant::now();
+    let plan_full = Frames::new(&renderer, None);
+    let full_ms = start.elapsed().as_secs_f64() * 1e3;
+    let cast_small = Frames::ray_cast(&renderer, small);
+    let cast_full = Frames::ray_cast(&renderer, None);
+    let run = |config: &SolveConfig, observer: &mut dyn Observer| {
+        Solver::new(&scene, &mesh).run(config, observer, &Cancel::new()).stats.seconds
+    };
+    // What the service does is a frame thread with `Backlog::Skip` (`gnrad render`:
+    // `Backlog::Wait`); "before" is how frames were made until then.
+    type Case<'a> = (&'static str, Box<dyn FnMut() -> (f64, usize) + 'a>);
+    let threaded = |frames, backlog, progress| threaded(frames, backlog, progress, &run, &snap);
+    let mut cases: Vec<Case> = vec![
+        ("none", Box::new(|| (run(&base, &mut ()), 0))),
+        ("progress every shot", Box::new(|| (run(&base, &mut Reporting { lines: 0, last: String::new() }), 0))),
+        ("snapshot every 100", Box::new(|| (run(&snap, &mut Copying { values: 0 }), 0))),
+        (
+            "64x64 every 100: before (ray cast, solving thread)",
+            Box::new(|| {
+                let mut n = 0;
+                let seconds =
+                    run(&snap, &mut FrameObserver::with_frames(Frames::ray_cast(&renderer, small), |_, _| n += 1));
+                (seconds, n)
+            }),
+        ),
+        ("64x64 every 100: plan, frame thread, PNG (service, CLI)", threaded(&plan_small, Backlog::Skip, false)),
+        ("64x64 every 100: plan, frame thread, PNG, every frame", threaded(&plan_small, Backlog::Wait, false)),
+        (
+            "512x512 every 100: before (ray cast, solving thread)",
+            Box::new(|| {
+                let mut n = 0;
+                let seconds =
+                    run(&snap, &mut FrameObserver::with_frames(Frames::ray_cast(&renderer, None), |_, _| n += 1));
+                (seconds, n)
+            }),
+        ),
+        ("512x512 every 100: plan, frame thread, PNG (service, CLI)", threaded(&plan_full, Backlog::Skip, false)),
+        ("512x512 every 100: plan, frame thread, PNG, every frame", threaded(&plan_full, Backlog::Wait, false)),
+        ("progress every shot + 512x512 frames (service, CLI)", threaded(&plan_full, Backlog::Skip, true)),
+    ];
+    // Per case and round: the case and, next to it, a plain solve (before it in even
+    // rounds, after it in odd ones), so that each is compared with a plain solve run
+    // under the same load: wall seconds, the process's CPU seconds (every thread, the
+    // frame thread's too) and frames.
+    struct Timed {
+        wall: f64,
+        cpu: f64,
+        frames: usize,
+    }
+    let timed = |case: &mut Box<dyn FnMut() -> (f64, usize) + '_>| {
+        let cpu = cpu_seconds();
+        let (wall, frames) = case();
+        Timed { wall, cpu: cpu_seconds() - cpu, frames }
+    };
+    let mut pairs: Vec<Vec<(Timed, Timed)>> = (0..cases.len()).map(|_| Vec::new()).collect();
+    for round in 0..runs.max(1) {
+        let (plain, rest) = cases.split_at_mut(1);
+        for (case, pairs) in rest.iter_mut().zip(&mut pairs[1..]) {
+            let (a, b) = if round % 2 == 0 {
+                let p = timed(&mut plain[0].1);
+                (p, timed(&mut case.1))
+            } else {
+                let c = timed(&mut case.1);
+                (timed(&mut plain[0].1), c)
+            };
+            pairs.push((a, b));
+        }
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let plains: Vec<f64> = pairs.iter().flatten().map(|(p, _)| p.wall).collect();
+    let best_plain = plains.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
-        "frames/64x64 frame every {every} {rendering:7.3} s  ({:+.1}%, rendering on the solving thread)",
-        100.0 * (rendering / plain - 1.0)
+        "({} rounds, each case next to a plain solve; the best wall time, then the median over the rounds of case / plain: wall, and the process's cpu)",
+        runs.max(1)
     );
+    println!("frames/{:60} {best_plain:7.3} s", cases[0].0);
+    for ((name, _), pairs) in cases.iter().zip(&pairs).skip(1) {
+        let best = pairs.iter().min_by(|a, b| a.1.wall.total_cmp(&b.1.wall)).map(|(_, c)| (c.wall, c.frames));
+        let (seconds, frames) = best.unwrap_or((f64::NAN, 0));
+        let wall = median(pairs.iter().map(|(p, c)| c.wall / p.wall - 1.0).collect());
+        let cpu = median(pairs.iter().map(|(p, c)| c.cpu / p.cpu - 1.0).collect());
+        let shown = if frames > 0 { format!(", {frames} frames") } else { String::new() };
+        println!("frames/{name:60} {seconds:7.3} s  (median {:+.1}%, cpu {:+.1}%){shown}", 100.0 * wall, 100.0 * cpu);
+    }
+    // What one frame costs, and the plans.
+    let mut config = base.clone();
+    config.settings.max_shots = Some(300);
+    let radiosity = Solver::new(&scene, &mesh).run(&config, &mut (), &Cancel::new()).receiver_radiosity;
+    let plan = plan_full.plan().expect("512 x 512 has a plan");
+    let gather = best_ms(runs * 3, || plan.render(&radiosity));
+    let image = plan.render(&radiosity);
+    let png = best_ms(runs * 3, || encode_png_fast(&image));
+    let png_default = best_ms(runs * 3, || encode_png(&image));
+    let cast = best_ms(runs, || cast_full.final_image(&radiosity));
+    let through = best_ms(runs, || plan_full.final_image(&radiosity));
+    let gather_small = best_ms(runs * 3, || plan_small.plan().map(|p| p.render(&radiosity)));
+    let cast_small_ms = best_ms(runs, || cast_small.render(&radiosity));
+    assert!(plan_full.final_image(&radiosity) == cast_full.final_image(&radiosity), "plan and ray cast disagree");
+    println!(
+        "frames/512x512 plan: built in {full_ms:.0} ms ({:.0} MB), once per job; a frame {gather:.1} ms (one thread) + PNG {png:.1} ms (fast; default {png_default:.1} ms), ray cast {cast:.0} ms; final image through the plan {through:.1} ms",
+        plan.bytes() as f64 / 1e6
+    );
+    println!(
+        "frames/64x64 plan: built in {small_ms:.1} ms; a frame {gather_small:.2} ms (one thread), ray cast {cast_small_ms:.1} ms"
+    );
+}
+
+type SolveFn<'a> = dyn Fn(&SolveConfig, &mut dyn Observer) -> f64 + 'a;
+
+/// A solve with its frames on a frame thread (and a progress line every shot, if asked):
+/// its seconds and the frames that reached the sink.
+fn threaded<'a>(
+    frames: &'a Frames<'a>,
+    backlog: Backlog,
+    progress: bool,
+    run: &'a SolveFn<'a>,
+    config: &'a SolveConfig,
+) -> Box<dyn FnMut() -> (f64, usize) + 'a> {
+    Box::new(move || {
+        let mut seen = Vec::new();
+        let seconds = with_frame_thread(frames, backlog, &Cancel::new(), encode_sink(&mut seen), |feed| {
+            let mut reporting = Reporting { lines: 0, last: String::new() };
+            let mut both = Both { frames: feed, progress: progress.then_some(&mut reporting) };
+            run(config, &mut both)
+        });
+        (seconds, seen.len())
+    })
+}
+
+/// Frames and, optionally, a progress line every shot.
+struct Both<'a, F> {
+    frames: &'a mut F,
+    progress: Option<&'a mut Reporting>,
+}
+
+impl<F: Observer> Observer for Both<'_, F> {
+    fn progress(&mut self, p: &Progress) {
+        if let Some(r) = &mut self.progress {
+            r.progress(p);
+        }
+    }
+
+    fn snapshot(&mut self, shots: u64, solver: &Solver) {
+        self.frames.snapshot(shots, solver);
+    }
 }
 
 /// The process's peak resident memory (VmHWM), bytes.

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 use gnrad::mesh::Mesh;
+use gnrad::render::frames::Frames;
 use gnrad::render::{self, display, encode_png, frame_name, read_ppm, write_ppm, FrameObserver, Image, Renderer};
 use gnrad::scene::{Limits, Scene};
 use gnrad::solve::{solve, Cancel, SolveConfig, Solver};
@@ -49,6 +50,11 @@ fn png_and_ppm_of_one_render_decode_to_the_same_pixels() {
     assert_eq!(decoded.dimensions(), (40, 30));
     let from_png: Vec<[u8; 3]> = decoded.pixels().map(|p| p.0).collect();
     assert_eq!(from_png, from_ppm.pixels);
+
+    // Frames' faster PNG: the same pixels.
+    let fast = render::encode_png_fast(&image).unwrap();
+    let decoded = image::load_from_memory_with_format(&fast, image::ImageFormat::Png).unwrap().to_rgb8();
+    assert_eq!(decoded.pixels().map(|p| p.0).collect::<Vec<_>>(), image.pixels);
 }
 
 /// Howell's B-3: the form factor from a point to a parallel a x b rectangle at distance c,
@@ -102,6 +108,39 @@ fn every_scene_parses_solves_and_renders() {
         assert!(lit > 48 * 48 / 10, "{}: only {lit} pixels are not black", path.display());
         render::Format::from_name(&scene.camera.output).unwrap();
     }
+}
+
+#[test]
+fn plan_rendered_frames_equal_ray_cast_frames_for_every_scene() {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(scenes_dir())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "gn"))
+        .collect();
+    paths.sort();
+    let (mut flat, mut gouraud) = (0, 0);
+    for path in &paths {
+        let mut scene = load(path);
+        scene.solve.max_shots = Some(20);
+        let mesh = Mesh::new(&scene);
+        let renderer = Renderer::new(&scene, &mesh);
+        let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
+        let frames = Frames::new(&renderer, Some((48, 40)));
+        assert!(frames.plan().is_some(), "{}", path.display());
+        assert_eq!(
+            frames.render(&solution.receiver_radiosity),
+            renderer.render(&solution.receiver_radiosity, Some((48, 40))),
+            "{}",
+            path.display()
+        );
+        for m in &scene.materials {
+            match m.shade {
+                gnrad::scene::Shade::Gouraud => gouraud += 1,
+                gnrad::scene::Shade::Flat => flat += 1,
+            }
+        }
+    }
+    assert!(flat > 0 && gouraud > 0, "the scenes shade both ways");
 }
 
 #[test]
@@ -181,6 +220,26 @@ fn render_command_writes_the_image_and_named_frames() {
     // The last frame (shot 9) is close to, but not, the final image (shot 10).
     let last = read_ppm(&std::fs::read(frames.join("final.9.ppm")).unwrap()).unwrap();
     assert_eq!((last.width, last.height), (40, 30));
+
+    // One frame a shot: every one is written (the command line skips none unless told).
+    let every = std::fs::read_to_string(&script).unwrap().replace("iteration 3", "iteration 1");
+    std::fs::write(&script, every).unwrap();
+    let all = dir.join("all");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_gnrad"))
+        .arg("render")
+        .arg(&script)
+        .arg("-o")
+        .arg(dir.join("final.png"))
+        .arg("--frames")
+        .arg(&all)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let mut names: Vec<String> =
+        std::fs::read_dir(&all).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    names.sort_by_key(|n| n.split('.').nth(1).and_then(|k| k.parse::<u64>().ok()));
+    let want: Vec<String> = (1..=10).map(|k| format!("final.{k}.png")).collect();
+    assert_eq!(names, want);
 
     // An output name without a known image type is refused before solving.
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_gnrad"))

@@ -1,5 +1,6 @@
 //! `gnrad render FILE`: solve a scene, write its camera's image and, with the camera's
-//! `iteration N`, an intermediate frame every N shots (named by `render::frame_name`).
+//! `iteration N`, an intermediate frame every N shots (named by `render::frame_name`;
+//! with `--skip-frames`, those that would slow the solve by more than 2% are skipped).
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal as _};
@@ -12,7 +13,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{with_scene, LimitArgs};
 use crate::mesh::Mesh;
-use crate::render::{frame_name, write_image, Format, FrameObserver, Image, Renderer};
+use crate::render::frames::{with_frame_thread, Backlog, Frames};
+use crate::render::{frame_name, write_frame, write_image, Format, Image, ImageError, Renderer};
 use crate::scene::SolveSettings;
 use crate::solve::{Cancel, Observer, Progress, SolveConfig, Solver};
 
@@ -27,6 +29,11 @@ pub struct RenderArgs {
     /// Where intermediate frames go (created if missing). Default: next to the output.
     #[arg(long, value_name = "DIR")]
     pub frames: Option<PathBuf>,
+    /// Skip intermediate frames that would take more than 2% of the solve's time (the
+    /// first two and the last always come), as the service does. Without it every
+    /// frame is written, and the solve waits for them if it must.
+    #[arg(long)]
+    pub skip_frames: bool,
     /// Worker threads for the solve and the render (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -64,7 +71,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
             let mut frames_written = 0u64;
             let sink = |shots: u64, image: Image| {
                 let path = frames_dir.join(frame_name(&name, shots));
-                match write_file(&path, &image, format) {
+                match write_file(&path, &image, format, write_frame) {
                     Ok(()) => frames_written += 1,
                     Err(e) => {
                         // Stop the solve: a frame that cannot be written is a failed run.
@@ -73,20 +80,37 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
                     }
                 }
             };
-            let mut observer = CliObserver {
-                frames: want_frames.then(|| FrameObserver::new(&renderer, None, sink)),
-                progress: Reporter::new(&scene.solve),
+            let config = SolveConfig::from_scene(&scene);
+            let mut progress = Reporter::new(&scene.solve);
+            // Frames through a view plan built once (about one ray-cast image), gathered
+            // and written on a frame thread; the solve waits for it only when three are
+            // queued (or, with --skip-frames, frames are skipped rather than slow it).
+            let backlog = if args.skip_frames { Backlog::Skip } else { Backlog::Wait };
+            let start = Instant::now();
+            let frames = want_frames.then(|| Frames::new(&renderer, None));
+            let plan_seconds = start.elapsed().as_secs_f64();
+            let solution = match &frames {
+                Some(frames) => with_frame_thread(frames, backlog, &cancel, sink, |feed| {
+                    let mut observer = CliObserver { frames: Some(feed), progress: &mut progress };
+                    Solver::new(&scene, &mesh).run(&config, &mut observer, &cancel)
+                }),
+                None => {
+                    let mut observer = CliObserver { frames: None, progress: &mut progress };
+                    Solver::new(&scene, &mesh).run(&config, &mut observer, &cancel)
+                }
             };
-            let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut observer, &cancel);
-            observer.progress.finish();
-            drop(observer);
+            progress.finish();
             if let Some(e) = frame_error {
                 return Err(e);
             }
             let start = Instant::now();
-            let image = renderer.render(&solution.receiver_radiosity, None);
-            let render_seconds = start.elapsed().as_secs_f64();
-            write_file(&output, &image, format)?;
+            let image = match &frames {
+                Some(frames) => frames.final_image(&solution.receiver_radiosity),
+                None => renderer.render(&solution.receiver_radiosity, None),
+            };
+            // The render: the plan (if frames were asked for) and the final image.
+            let render_seconds = plan_seconds + start.elapsed().as_secs_f64();
+            write_file(&output, &image, format, write_image)?;
             let st = &solution.stats;
             let frames = if want_frames {
                 let dir = if frames_dir.as_os_str().is_empty() { Path::new(".") } else { &frames_dir };
@@ -108,17 +132,20 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-fn write_file(path: &Path, image: &Image, format: Format) -> anyhow::Result<()> {
+/// Writes `image` to `path` with `write` (`write_image`, or `write_frame` for frames).
+fn write_file(path: &Path, image: &Image, format: Format, write: Writer) -> anyhow::Result<()> {
     let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    write_image(image, format, BufWriter::new(file)).with_context(|| format!("cannot write {}", path.display()))
+    write(image, format, BufWriter::new(file)).with_context(|| format!("cannot write {}", path.display()))
 }
 
-struct CliObserver<F> {
-    frames: Option<F>,
-    progress: Reporter,
+type Writer = fn(&Image, Format, BufWriter<File>) -> Result<(), ImageError>;
+
+struct CliObserver<'p> {
+    frames: Option<&'p mut dyn Observer>,
+    progress: &'p mut Reporter,
 }
 
-impl<F: Observer> Observer for CliObserver<F> {
+impl Observer for CliObserver<'_> {
     fn progress(&mut self, progress: &Progress) {
         self.progress.update(progress);
     }

@@ -9,6 +9,7 @@
 pub mod camera;
 pub mod display;
 pub mod frames;
+pub mod plan;
 pub mod raster;
 pub mod shading;
 
@@ -21,8 +22,11 @@ use crate::scene::Scene;
 
 pub use camera::PinholeCamera;
 pub use frames::{frame_name, FrameObserver};
-pub use raster::{encode_png, read_ppm, write_image, write_ppm, Format, Image, ImageError, PpmError};
-pub use shading::Shading;
+pub use plan::ViewPlan;
+pub use raster::{
+    encode_png, encode_png_fast, read_ppm, write_frame, write_image, write_ppm, Format, Image, ImageError, PpmError,
+};
+pub use shading::{Shading, Tap};
 
 /// Renders a scene's camera view of `radiosity`, one value per patch or one per receiver
 /// (mesh order; see [`Renderer::render`]). `size` overrides
@@ -97,17 +101,29 @@ impl<'a> Renderer<'a> {
         image.pixels.par_chunks_mut(width as usize).enumerate().for_each(|(y, row)| {
             let y = y as u32;
             for (x, pixel) in (0u32..).zip(row.iter_mut()) {
-                let mut sum = DVec3::ZERO;
-                for cell in 0..n * n {
-                    let (dx, dy) = sample_offset(x, y, cell, n);
-                    let ray = pinhole.ray(f64::from(x) + dx, f64::from(y) + dy);
-                    sum += self.radiosity_along(&shading, &ray);
-                }
+                let sum = self.pixel_radiosity(&shading, &pinhole, x, y, n);
                 *pixel = display::to_srgb8(sum * weight, camera.exposure);
             }
         });
         image
     }
+
+    /// The sum of pixel (x, y)'s `n x n` samples' radiosities, in sample order (what
+    /// [`Renderer::render`] scales and maps for display).
+    pub fn pixel_radiosity(&self, shading: &Shading, pinhole: &PinholeCamera, x: u32, y: u32, n: u32) -> DVec3 {
+        let mut sum = DVec3::ZERO;
+        for cell in 0..n * n {
+            sum += self.radiosity_along(shading, &sample_ray(pinhole, x, y, cell, n));
+        }
+        sum
+    }
+}
+
+/// The ray of sample `cell` of pixel (x, y), `n x n` samples a pixel (the same for
+/// [`Renderer::render`] and [`ViewPlan`]).
+fn sample_ray(pinhole: &PinholeCamera, x: u32, y: u32, cell: u32, n: u32) -> Ray {
+    let (dx, dy) = sample_offset(x, y, cell, n);
+    pinhole.ray(f64::from(x) + dx, f64::from(y) + dy)
 }
 
 /// Offset inside pixel (x, y) of sample `cell` of an n x n stratified grid.

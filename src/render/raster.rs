@@ -106,12 +106,42 @@ pub fn encode_png(image: &Image) -> Result<Vec<u8>, ImageError> {
     Ok(png)
 }
 
+/// Encodes a PNG (8-bit RGB) favouring speed: fast deflate and the `Up` filter, about
+/// 40% faster than [`encode_png`] for files about 20% larger. For intermediate frames,
+/// which are encoded while the solve runs.
+pub fn encode_png_fast(image: &Image) -> Result<Vec<u8>, ImageError> {
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let raster = image.raster()?;
+    let mut png = Vec::new();
+    PngEncoder::new_with_quality(&mut png, CompressionType::Fast, FilterType::Up).write_image(
+        &raster,
+        image.width,
+        image.height,
+        image::ExtendedColorType::Rgb8,
+    )?;
+    Ok(png)
+}
+
 /// Writes `image` in `format`.
-pub fn write_image(image: &Image, format: Format, mut out: impl Write) -> Result<(), ImageError> {
+pub fn write_image(image: &Image, format: Format, out: impl Write) -> Result<(), ImageError> {
+    write_with(image, format, encode_png, out)
+}
+
+/// Writes an intermediate frame in `format` (a PNG with [`encode_png_fast`]).
+pub fn write_frame(image: &Image, format: Format, out: impl Write) -> Result<(), ImageError> {
+    write_with(image, format, encode_png_fast, out)
+}
+
+fn write_with(
+    image: &Image,
+    format: Format,
+    png: fn(&Image) -> Result<Vec<u8>, ImageError>,
+    mut out: impl Write,
+) -> Result<(), ImageError> {
     match format {
         Format::Ppm => write_ppm(image, out),
         Format::Png => {
-            out.write_all(&encode_png(image)?)?;
+            out.write_all(&png(image)?)?;
             out.flush()?;
             Ok(())
         }

@@ -22,6 +22,22 @@ struct Grid {
     first_vertex: usize,
 }
 
+/// What a point of a surface reads from a [`Shading`]: a flat cell's value, or four cell
+/// vertices blended with the bilinear weights of the point in its cell (Gouraud). It
+/// depends only on the point and on the shading grids (which follow from the mesh and the
+/// radiosity count), not on the radiosity, so a [`super::plan::ViewPlan`] finds it once
+/// per sample of a view. [`Shading::at`] goes through it too.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tap {
+    /// Gouraud: the point's offsets in its cell, as [`Shading::gouraud`] computes them.
+    pub(super) fs: f64,
+    pub(super) ft: f64,
+    /// Flat: the cell; Gouraud: the cell's first vertex.
+    pub(super) index: u32,
+    /// Gouraud: vertices per grid row; 0 for flat.
+    pub(super) stride: u32,
+}
+
 /// Per-render shading state: a value per cell and per cell vertex, derived once, so each
 /// ray costs O(1).
 pub struct Shading {
@@ -95,31 +111,73 @@ impl Shading {
     /// The radiosity at parallelogram coordinates (s, t) of `surface`, shaded as its
     /// material says.
     pub fn at(&self, surface: usize, s: f64, t: f64) -> DVec3 {
+        self.value(self.tap(surface, s, t))
+    }
+
+    /// What a sample at (s, t) of `surface` reads, shaded as its material says (valid for
+    /// every [`Shading`] of the same mesh and radiosity count).
+    pub fn tap(&self, surface: usize, s: f64, t: f64) -> Tap {
         if self.gouraud[surface] {
-            self.gouraud(surface, s, t)
+            self.gouraud_tap(surface, s, t)
         } else {
-            self.flat(surface, s, t)
+            self.flat_tap(surface, s, t)
+        }
+    }
+
+    /// The radiosity a tap reads.
+    ///
+    /// # Panics
+    /// If `tap` was made for another mesh or radiosity count (an index out of range).
+    #[inline]
+    pub fn value(&self, tap: Tap) -> DVec3 {
+        if tap.stride == 0 {
+            self.cells[tap.index as usize]
+        } else {
+            let (fs, ft) = (tap.fs, tap.ft);
+            let (k, vc) = (tap.index as usize, tap.stride as usize);
+            let v = &self.vertex;
+            (1.0 - ft) * ((1.0 - fs) * v[k] + fs * v[k + 1]) + ft * ((1.0 - fs) * v[k + vc] + fs * v[k + vc + 1])
         }
     }
 
     /// Flat: the radiosity of the cell holding (s, t).
     pub fn flat(&self, surface: usize, s: f64, t: f64) -> DVec3 {
-        let g = &self.grids[surface];
-        let (i, j) = cell_at(g, s, t);
-        self.cells[g.first_cell + j as usize * g.cols as usize + i as usize]
+        self.value(self.flat_tap(surface, s, t))
     }
 
     /// Gouraud: bilinear in the cell holding (s, t) between its vertex radiosities.
     /// Neighbouring cells share the vertices of their common edge, so the result is
     /// continuous across cell edges (though its derivative is not: Mach bands).
     pub fn gouraud(&self, surface: usize, s: f64, t: f64) -> DVec3 {
+        self.value(self.gouraud_tap(surface, s, t))
+    }
+
+    fn flat_tap(&self, surface: usize, s: f64, t: f64) -> Tap {
+        let g = &self.grids[surface];
+        let (i, j) = cell_at(g, s, t);
+        let index = g.first_cell + j as usize * g.cols as usize + i as usize;
+        Tap { fs: 0.0, ft: 0.0, index: index as u32, stride: 0 }
+    }
+
+    fn gouraud_tap(&self, surface: usize, s: f64, t: f64) -> Tap {
         let g = &self.grids[surface];
         let (i, j) = cell_at(g, s, t);
         let fs = (s * f64::from(g.cols) - f64::from(i)).clamp(0.0, 1.0);
         let ft = (t * f64::from(g.rows) - f64::from(j)).clamp(0.0, 1.0);
         let vc = g.cols as usize + 1;
-        let v = |di: usize, dj: usize| self.vertex[g.first_vertex + (j as usize + dj) * vc + i as usize + di];
-        (1.0 - ft) * ((1.0 - fs) * v(0, 0) + fs * v(1, 0)) + ft * ((1.0 - fs) * v(0, 1) + fs * v(1, 1))
+        let index = g.first_vertex + j as usize * vc + i as usize;
+        Tap { fs, ft, index: index as u32, stride: vc as u32 }
+    }
+
+    /// The number of cells and of cell vertices.
+    pub fn counts(&self) -> (usize, usize) {
+        (self.cells.len(), self.vertex.len())
+    }
+
+    /// The cell values, then the vertex values: what a tap's index reads (a flat tap's
+    /// index as it is, a Gouraud tap's after the cells).
+    pub fn values(&self) -> Vec<DVec3> {
+        [&self.cells[..], &self.vertex[..]].concat()
     }
 }
 

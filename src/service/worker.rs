@@ -11,7 +11,8 @@ use super::jobs::{Claim, Jobs};
 use super::state::Outcome;
 use crate::export::PatchesJson;
 use crate::mesh::Mesh;
-use crate::render::{encode_png, frames::displayed_radiosity, write_ppm, Renderer};
+use crate::render::frames::{with_frame_thread, Backlog, Frames};
+use crate::render::{encode_png, encode_png_fast, write_ppm, Image, Renderer};
 use crate::solve::{Observer, Progress, SolveConfig, Solver, Stop};
 use crate::store::{JobError, JobProgress, Results};
 
@@ -81,20 +82,31 @@ fn solve_and_render(jobs: &Jobs, claim: &Claim) -> Result<RunEnd, String> {
     let renderer = Renderer::new(scene, &mesh);
     let mut config = SolveConfig::from_scene(scene);
     config.settings.max_shots = Some(claim.max_shots);
-    let mut observer = JobObserver {
-        jobs,
-        claim,
-        renderer: &renderer,
-        started: Instant::now(),
-        last_report: None,
-        threshold: scene.solve.threshold,
+    // Frames come from a view plan built once, here (about one ray-cast image), and are
+    // gathered, encoded and stored on a frame thread while the solve goes on; a frame
+    // thread that falls behind skips to the newest frame rather than slow the solve.
+    let frames = (config.snapshot_every > 0).then(|| Frames::new(&renderer, None));
+    let started = Instant::now();
+    let solution = match &frames {
+        Some(frames) => {
+            let sink = |shots: u64, image: Image| store_frame(jobs, claim, shots, &image);
+            with_frame_thread(frames, Backlog::Skip, &claim.cancel, sink, |feed| {
+                let mut observer = JobObserver::new(jobs, claim, started, Some(feed));
+                Solver::new(scene, &mesh).run(&config, &mut observer, &claim.cancel)
+            })
+        }
+        None => {
+            Solver::new(scene, &mesh).run(&config, &mut JobObserver::new(jobs, claim, started, None), &claim.cancel)
+        }
     };
-    let solution = Solver::new(scene, &mesh).run(&config, &mut observer, &claim.cancel);
-    observer.report(solution.stats.shots, solution.stats.unshot_fraction, true);
+    JobObserver::new(jobs, claim, started, None).report(solution.stats.shots, solution.stats.unshot_fraction, true);
     if solution.stats.stop == Stop::Cancelled {
         return Ok(RunEnd::Stopped);
     }
-    let image = renderer.render(&solution.receiver_radiosity, None);
+    let image = match &frames {
+        Some(frames) => frames.final_image(&solution.receiver_radiosity),
+        None => renderer.render(&solution.receiver_radiosity, None),
+    };
     let png = encode_png(&image).map_err(|e| e.to_string())?;
     let mut ppm = Vec::with_capacity(image.pixels.len() * 3 + 20);
     write_ppm(&image, &mut ppm).map_err(|e| e.to_string())?;
@@ -102,17 +114,30 @@ fn solve_and_render(jobs: &Jobs, claim: &Claim) -> Result<RunEnd, String> {
     Ok(RunEnd::Done(Results { png, ppm, patches_json }))
 }
 
-/// Reports a job's solve: throttled progress, and a frame every `iteration` shots.
-struct JobObserver<'a> {
+/// Encodes a frame and stores it (on the frame thread).
+fn store_frame(jobs: &Jobs, claim: &Claim, shots: u64, image: &Image) {
+    match encode_png_fast(image) {
+        Ok(png) => jobs.add_frame(claim.id, claim.attempt, shots, &png),
+        Err(e) => tracing::warn!(job = %claim.id, "frame {shots} not encoded: {e}"),
+    }
+}
+
+/// Reports a job's solve: throttled progress, and a frame every `iteration` shots
+/// (through `frames`, the frame thread's feed).
+struct JobObserver<'a, 'f> {
     jobs: &'a Jobs,
     claim: &'a Claim,
-    renderer: &'a Renderer<'a>,
+    frames: Option<&'f mut dyn Observer>,
     started: Instant,
     last_report: Option<Instant>,
     threshold: f64,
 }
 
-impl JobObserver<'_> {
+impl<'a, 'f> JobObserver<'a, 'f> {
+    fn new(jobs: &'a Jobs, claim: &'a Claim, started: Instant, frames: Option<&'f mut dyn Observer>) -> Self {
+        JobObserver { jobs, claim, frames, started, last_report: None, threshold: claim.scene.solve.threshold }
+    }
+
     fn report(&mut self, shots: u64, unshot_fraction: f64, force: bool) {
         let now = Instant::now();
         if !force && self.last_report.is_some_and(|t| now - t < PROGRESS_EVERY) {
@@ -128,17 +153,14 @@ impl JobObserver<'_> {
     }
 }
 
-impl Observer for JobObserver<'_> {
+impl Observer for JobObserver<'_, '_> {
     fn progress(&mut self, p: &Progress) {
         self.report(p.shots, p.unshot_fraction, false);
     }
 
     fn snapshot(&mut self, shots: u64, solver: &Solver) {
-        let radiosity = displayed_radiosity(solver, self.renderer.scene().camera.add_ambient);
-        let image = self.renderer.render(&radiosity, None);
-        match encode_png(&image) {
-            Ok(png) => self.jobs.add_frame(self.claim.id, self.claim.attempt, shots, &png),
-            Err(e) => tracing::warn!(job = %self.claim.id, "frame {shots} not encoded: {e}"),
+        if let Some(frames) = &mut self.frames {
+            frames.snapshot(shots, solver);
         }
         self.report(shots, solver.unshot_fraction(), false);
     }

@@ -196,6 +196,9 @@ const MAX_TILE_SHADOWS: usize = 64;
 /// several elements (`COARSE_ELEMENTS` on average: else a shot costs little more) and
 /// are many (`COARSE_PATCHES`: few patches are too large to stand for their elements).
 const COARSE_BELOW: f64 = 0.02;
+/// A coarse shot splits a patch in two along a side of at least this many elements
+/// (below, a coarse receiver per quarter would cost too near a whole shot).
+const COARSE_SPLIT: u32 = 6;
 const COARSE_ELEMENTS: usize = 8;
 const COARSE_PATCHES: usize = 200;
 
@@ -823,15 +826,16 @@ fn surface_info(sm: &SurfaceMesh, reflect: DVec3, emission: DVec3) -> SurfaceInf
     }
 }
 
-/// Per surface, its coarse receivers: the centres of each patch's quarters (halves, for
-/// a patch one element wide), numbered after each other.
+/// Per surface, its coarse receivers: the centres of each patch's quarters (halves or
+/// the centre, where a patch is under `COARSE_SPLIT` elements across), numbered after
+/// each other.
 fn coarse_grid(mesh: &Mesh) -> Vec<SurfaceMesh> {
     let mut next = 0;
     mesh.surfaces
         .iter()
         .map(|sm| {
             let coarse = SurfaceMesh {
-                elements: sm.elements.map(|k| k.min(2)),
+                elements: sm.elements.map(|k| if k >= COARSE_SPLIT { 2 } else { 1 }),
                 vertex_receivers: false,
                 first_element: next,
                 first_receiver: next,
@@ -1758,15 +1762,16 @@ mod tests {
     fn coarse_receivers_split_each_patch_into_quarters_that_its_elements_fill() {
         let src = "gn_material m radiosity reflect 0.5 0.5 0.5\n\
                    gn_material e radiosity reflect 0 0 0 emission 1 1 1\n\
-                   gn_model a recsurface {{0 0 0} {1 0 0} {0 1 0}} subdivide 2 1 elements 3 2 material m\n\
+                   gn_model a recsurface {{0 0 0} {1 0 0} {0 1 0}} subdivide 2 1 elements 7 2 material m\n\
                    gn_model b recsurface {{0 0 1} {0 1 1} {1 0 1}} subdivide 1 3 elements 1 1 material e\n\
                    gn_camera c eye 0 0 -5 lookat 0 0 0\ngn_render c\n";
         let scene = Scene::from_script(src, &Limits::default()).expect("a valid scene");
         let mesh = Mesh::new(&scene);
         let coarse = coarse_grid(&mesh);
-        // Quarters: min(2, m) x min(2, n) per patch, numbered surface after surface.
-        assert_eq!(coarse.iter().map(SurfaceMesh::receiver_count).collect::<Vec<_>>(), [2 * 2 * 2, 3]);
-        assert_eq!((coarse[0].first_receiver, coarse[1].first_receiver), (0, 8));
+        // Halves along sides of at least COARSE_SPLIT elements (7 x 2 elements: two
+        // halves a patch), numbered surface after surface.
+        assert_eq!(coarse.iter().map(SurfaceMesh::receiver_count).collect::<Vec<_>>(), [2 * 2, 3]);
+        assert_eq!((coarse[0].first_receiver, coarse[1].first_receiver), (0, 4));
         for (sm, csm) in mesh.surfaces.iter().zip(&coarse) {
             let (cols, rows) = sm.element_grid();
             let mut used = vec![0; csm.receiver_count()];
