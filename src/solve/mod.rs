@@ -1336,7 +1336,10 @@ impl ShotContext<'_> {
                                 }
                             }
                             for l in 0..LANES {
-                                v[l] = if den[l] > 0.0 { num[l] / den[l] } else { plain[l] };
+                                // (A target at the receiver itself, in scenes whose surfaces
+                                // cross, would weigh infinitely: fall back to the weights.)
+                                let weighted = num[l] / den[l];
+                                v[l] = if den[l] > 0.0 && weighted.is_finite() { weighted } else { plain[l] };
                             }
                         } else {
                             for l in 0..LANES {
