@@ -132,9 +132,11 @@ test('cornell.gn: progress, intermediate frames, the final image and its PNG', a
   const curve = await page.getAttribute('#view-a [data-role=plot] path.curve', 'd');
   assert.ok(curve.split('L').length >= 5, curve);
 
-  // The slider steps back through the frames, and Live returns to the newest.
+  // The slider steps back through the frames, and Live returns to the newest. The
+  // service keeps at least the first two frames, the newest and the final image (more
+  // as the solve's time affords them: frames take at most 2% of it).
   const max = Number(await page.getAttribute('#view-a [data-role=slider]', 'max'));
-  assert.ok(max >= 10, `frames + final: ${max + 1}`);
+  assert.ok(max >= 3, `frames + final: ${max + 1}`);
   await page.$eval('#view-a [data-role=slider]', (s) => {
     s.value = '0';
     s.dispatchEvent(new Event('input', { bubbles: true }));
