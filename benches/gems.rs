@@ -49,17 +49,8 @@ fn scene_from(src: &str) -> Scene {
 
 /// Per surface name, the mean radiosity (mean over R, G, B) of a solution.
 fn surface_means(scene: &Scene, mesh: &Mesh, radiosity: &[DVec3]) -> Vec<(String, f64)> {
-    scene
-        .surfaces
-        .iter()
-        .zip(&mesh.surfaces)
-        .map(|(s, sm)| {
-            let range = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();
-            let area: f64 = range.clone().map(|p| mesh.patch_area[p]).sum();
-            let sum: f64 = range.map(|p| mesh.patch_area[p] * radiosity[p].element_sum() / 3.0).sum();
-            (s.name.clone(), sum / area)
-        })
-        .collect()
+    let mean = |k: usize| mesh.surface_mean(k, radiosity).element_sum() / 3.0;
+    scene.surfaces.iter().enumerate().map(|(k, s)| (s.name.clone(), mean(k))).collect()
 }
 
 /// The reference's per-surface means, if the file is there.
@@ -497,11 +488,9 @@ fn recompute_reference() {
     let surfaces: Vec<serde_json::Value> = scene
         .surfaces
         .iter()
-        .zip(&mesh.surfaces)
-        .map(|(s, sm)| {
-            let range = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();
-            let area: f64 = range.clone().map(|p| mesh.patch_area[p]).sum();
-            let mean = range.fold(DVec3::ZERO, |acc, p| acc + run.solution.radiosity[p] * mesh.patch_area[p]) / area;
+        .enumerate()
+        .map(|(k, s)| {
+            let mean = mesh.surface_mean(k, &run.solution.radiosity);
             serde_json::json!({ "name": s.name, "mean": mean.to_array() })
         })
         .collect();

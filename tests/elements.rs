@@ -256,16 +256,8 @@ fn surfaces_with_and_without_elements_mix() {
 
 /// Per surface, the area-weighted mean radiosity (mean of R, G, B).
 fn surface_means(scene: &Scene, mesh: &Mesh, radiosity: &[DVec3]) -> Vec<(String, f64)> {
-    scene
-        .surfaces
-        .iter()
-        .zip(&mesh.surfaces)
-        .map(|(s, sm)| {
-            let range = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();
-            let area: f64 = range.clone().map(|p| mesh.patch_area[p]).sum();
-            (s.name.clone(), range.map(|p| mesh.patch_area[p] * radiosity[p].element_sum() / 3.0).sum::<f64>() / area)
-        })
-        .collect()
+    let mean = |k: usize| mesh.surface_mean(k, radiosity).element_sum() / 3.0;
+    scene.surfaces.iter().enumerate().map(|(k, s)| (s.name.clone(), mean(k))).collect()
 }
 
 #[test]

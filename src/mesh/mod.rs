@@ -248,6 +248,15 @@ impl Mesh {
         self.patch_center.len()
     }
 
+    /// The area-weighted mean over surface `s`'s patches of `per_patch` (a value per
+    /// patch of the mesh, such as radiosity).
+    pub fn surface_mean(&self, s: usize, per_patch: &[DVec3]) -> DVec3 {
+        let sm = &self.surfaces[s];
+        let patches = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();
+        let area: f64 = patches.clone().map(|p| self.patch_area[p]).sum();
+        patches.fold(DVec3::ZERO, |sum, p| sum + per_patch[p] * self.patch_area[p]) / area
+    }
+
     pub fn vertex_count(&self) -> usize {
         self.vertex_position.len()
     }
