@@ -95,25 +95,26 @@ pub fn write_ppm(image: &Image, mut out: impl Write) -> Result<(), ImageError> {
 
 /// Encodes a PNG (8-bit RGB).
 pub fn encode_png(image: &Image) -> Result<Vec<u8>, ImageError> {
-    let raster = image.raster()?;
-    let mut png = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut png).write_image(
-        &raster,
-        image.width,
-        image.height,
-        image::ExtendedColorType::Rgb8,
-    )?;
-    Ok(png)
+    use image::codecs::png::{CompressionType, FilterType};
+    encode_png_with(image, CompressionType::default(), FilterType::default())
 }
 
 /// Encodes a PNG (8-bit RGB) favouring speed: fast deflate and the `Up` filter, about
 /// 40% faster than [`encode_png`] for files about 20% larger. For intermediate frames,
 /// which are encoded while the solve runs.
 pub fn encode_png_fast(image: &Image) -> Result<Vec<u8>, ImageError> {
-    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    use image::codecs::png::{CompressionType, FilterType};
+    encode_png_with(image, CompressionType::Fast, FilterType::Up)
+}
+
+fn encode_png_with(
+    image: &Image,
+    compression: image::codecs::png::CompressionType,
+    filter: image::codecs::png::FilterType,
+) -> Result<Vec<u8>, ImageError> {
     let raster = image.raster()?;
     let mut png = Vec::new();
-    PngEncoder::new_with_quality(&mut png, CompressionType::Fast, FilterType::Up).write_image(
+    image::codecs::png::PngEncoder::new_with_quality(&mut png, compression, filter).write_image(
         &raster,
         image.width,
         image.height,
