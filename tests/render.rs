@@ -14,6 +14,17 @@ fn scenes_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes")
 }
 
+/// Every `.gn` file in `scenes/`, sorted.
+fn scene_paths() -> Vec<PathBuf> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(scenes_dir())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "gn"))
+        .collect();
+    paths.sort();
+    paths
+}
+
 fn load(path: &Path) -> Scene {
     let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     Scene::from_script(&src, &Limits::default()).unwrap_or_else(|e| panic!("{}: {e:?}", path.display()))
@@ -89,12 +100,7 @@ fn twopatch_centre_pixel_shows_the_closed_form_radiosity() {
 
 #[test]
 fn every_scene_parses_solves_and_renders() {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(scenes_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "gn"))
-        .collect();
-    paths.sort();
+    let paths = scene_paths();
     assert!(paths.len() >= 15, "{} scenes", paths.len());
     for path in &paths {
         let mut scene = load(path);
@@ -112,12 +118,7 @@ fn every_scene_parses_solves_and_renders() {
 
 #[test]
 fn plan_rendered_frames_equal_ray_cast_frames_for_every_scene() {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(scenes_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "gn"))
-        .collect();
-    paths.sort();
+    let paths = scene_paths();
     let (mut flat, mut gouraud) = (0, 0);
     for path in &paths {
         let mut scene = load(path);
