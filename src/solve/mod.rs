@@ -14,8 +14,9 @@
 //! patch's is the mean of its elements', and it shoots the elements' light: receivers
 //! far from it (at least `NEAR` times its size away) see it as one polygon of uniform
 //! radiosity, nearer ones see blocks of its elements with their own radiosities (a
-//! hierarchy of up to 2^MAX_LEVEL x 2^MAX_LEVEL blocks), and its rays aim where its light
-//! is (`visibility::weighted_samples`). So shots scale with the patches, accuracy with
+//! hierarchy of up to 2^MAX_LEVEL x 2^MAX_LEVEL blocks, refined per receiver row only
+//! where the row is nearer than `NEAR` times a block's size), and its rays aim where its
+//! light is (`visibility::weighted_samples`). So shots scale with the patches, accuracy with
 //! the elements.
 //!
 //! Two accelerations keep the fixed point of the iteration (the radiosity equation):
@@ -179,7 +180,9 @@ const PATCH_CHUNK: usize = 128;
 /// blocks of elements).
 const MAX_LEVEL: usize = 4;
 /// A block of a shooting patch shoots as one polygon to receivers at least this many
-/// times its size away; nearer receivers see finer blocks.
+/// times its size away; nearer receivers see its children (the blocks of the next level
+/// within it), so a row next to one edge of a large shooter sees fine blocks there and
+/// coarse ones across the rest.
 const NEAR: f64 = 3.0;
 /// A tile at least this many times its diagonal from the shooter (which must be wholly
 /// in front of its plane) has its form factors interpolated from eight exact ones: their
@@ -263,6 +266,13 @@ struct Block {
     power: DVec3,
     /// The visibility target (stratum) its rays go to.
     stratum: u8,
+    /// Its level, its box and longest edge (a row at least `NEAR` times that away sees
+    /// it whole), and its blocks at the next level (none for a single element).
+    level: u8,
+    bounds: Aabb,
+    size: f64,
+    children: [u16; 4],
+    child_count: u8,
 }
 
 /// The shooter of the current shot.
@@ -701,12 +711,36 @@ impl<'m> Solver<'m> {
                     let (cs, ct) = (0.5 * (s0 + s1), 0.5 * (t0 + t1));
                     let stratum =
                         ((ct * kt as f64) as usize).min(kt - 1) * ks + ((cs * ks as f64) as usize).min(ks - 1);
+                    let corners = [p(s0, t0), p(s1, t0), p(s1, t1), p(s0, t1)];
+                    let block_size = ((s1 - s0) * es).length().max(((t1 - t0) * et).length());
                     shot.blocks.push(Block {
-                        corners: [p(s0, t0), p(s1, t0), p(s1, t1), p(s0, t1)],
+                        corners,
                         power: mean * omega,
                         stratum: stratum as u8,
+                        level: level as u8,
+                        bounds: Aabb::from_points(&corners),
+                        size: block_size,
+                        children: [0; 4],
+                        child_count: 0,
                     });
-                    size = size.max(((s1 - s0) * es).length()).max(((t1 - t0) * et).length());
+                    size = size.max(block_size);
+                    // Its parent: the block of the level above holding its first element
+                    // (the levels nest: level l's cuts are among level l + 1's).
+                    // A block of one element has no children: the next level holds the
+                    // same block again.
+                    if level > 0 {
+                        let (above_s, above_t) = ((1u32 << (level - 1)).min(m), (1u32 << (level - 1)).min(n));
+                        let (pa, pb) = (part_of(i0, m, above_s), part_of(j0, n, above_t));
+                        let single = (pa + 1) * m / above_s - pa * m / above_s == 1
+                            && (pb + 1) * n / above_t - pb * n / above_t == 1;
+                        if !single {
+                            let parent = shot.level_start[level - 1] + (pb * above_s + pa) as usize;
+                            let child = (shot.blocks.len() - 1) as u16;
+                            let up = &mut shot.blocks[parent];
+                            up.children[usize::from(up.child_count)] = child;
+                            up.child_count += 1;
+                        }
+                    }
                 }
             }
             shot.level_size[level] = size;
@@ -889,6 +923,12 @@ fn first_element(mesh: &Mesh, patch: usize) -> usize {
     }
     let sm = &mesh.surfaces[mesh.patch_surface[patch] as usize];
     sm.patch_first_element(patch - sm.first_patch as usize)
+}
+
+/// Which of `parts` equal cuts of `count` elements (part a: `a * count / parts ..
+/// (a + 1) * count / parts`) holds element `i`.
+fn part_of(i: u32, count: u32, parts: u32) -> u32 {
+    (0..parts).find(|&a| i < (a + 1) * count / parts).unwrap_or(parts - 1)
 }
 
 /// The distance between two boxes (0 if they meet).
@@ -1294,13 +1334,11 @@ impl ShotContext<'_> {
                         x[l] = ss[l] * info.sx + t * info.tx;
                     }
                     let y = [t * info.ty; LANES];
-                    // The row's distance to the shooter picks the level of its blocks.
-                    let level = if far {
-                        0
-                    } else {
-                        let ends = [sm.shape.point(ss[0], t), sm.shape.point(s_end, t)];
-                        shooter.level_for(box_distance(&Aabb::from_points(&ends), &shooter.bounds), rec.levels)
-                    };
+                    // A row near the shooter for its size sees its blocks, each as fine as
+                    // the row's distance to it asks.
+                    let row_box = Aabb::from_points(&[sm.shape.point(ss[0], t), sm.shape.point(s_end, t)]);
+                    let level =
+                        if far { 0 } else { shooter.level_for(box_distance(&row_box, &shooter.bounds), rec.levels) };
                     let mut f = [0.0; LANES];
                     if level == 0 {
                         if let Some((f8, xi)) = &nodes {
@@ -1357,9 +1395,29 @@ impl ShotContext<'_> {
                             delta[2][l] = power.z * fv;
                         }
                     } else {
-                        let offset = 1 + (1..level).map(|l| shooter.level(l).len()).sum::<usize>();
-                        for (b, block) in shooter.level(level).iter().enumerate() {
-                            let Some(poly) = &polygons[offset + b] else { continue };
+                        // Depth first from the whole patch (too near, or level would be
+                        // 0): a block at least NEAR times its size from the row shoots
+                        // whole, a nearer one as its children (if prepared for this surface).
+                        let mut stack = [0u16; 4 * MAX_LEVEL + 4];
+                        let mut top = 0;
+                        let root = &shooter.blocks[0];
+                        stack[..usize::from(root.child_count)]
+                            .copy_from_slice(&root.children[..usize::from(root.child_count)]);
+                        top += usize::from(root.child_count);
+                        while top > 0 {
+                            top -= 1;
+                            let b = usize::from(stack[top]);
+                            let block = &shooter.blocks[b];
+                            let children = usize::from(block.child_count);
+                            if children > 0
+                                && usize::from(block.level) + 1 < rec.levels
+                                && NEAR * block.size > box_distance(&row_box, &block.bounds)
+                            {
+                                stack[top..top + children].copy_from_slice(&block.children[..children]);
+                                top += children;
+                                continue;
+                            }
+                            let Some(poly) = &polygons[b] else { continue };
                             self.kernel.row(poly, &x, &y, &mut f);
                             let stratum = if sm.has_elements { usize::from(block.stratum) } else { 0 };
                             let vs = &vr[stratum];
@@ -1792,6 +1850,50 @@ mod tests {
                 }
             }
             assert!(used.iter().all(|&n| n > 0), "every quarter stands for some elements: {used:?}");
+        }
+    }
+
+    #[test]
+    fn each_shooter_block_is_tiled_by_its_children_at_the_next_level() {
+        for (m, n) in [(12, 12), (5, 5), (12, 7), (3, 1), (1, 1), (16, 9), (6, 11)] {
+            let src = format!(
+                "gn_material m radiosity reflect 0.5 0.5 0.5 emission 1 1 1\n\
+                 gn_model a recsurface {{{{0 0 0}} {{2 0 0}} {{0 1 0}}}} subdivide 1 1 elements {m} {n} material m\n\
+                 gn_camera c eye 0 0 -5 lookat 0 0 0\ngn_render c\n"
+            );
+            let scene = Scene::from_script(&src, &Limits::default()).expect("a valid scene");
+            let mesh = Mesh::new(&scene);
+            let mut solver = Solver::new(&scene, &mesh);
+            solver.prepare_shooter(0, 1.0);
+            let shot = &solver.shooter;
+            let area = |b: &Block| (b.corners[1] - b.corners[0]).cross(b.corners[3] - b.corners[0]).length();
+            for (k, block) in shot.blocks.iter().enumerate() {
+                let children = &block.children[..usize::from(block.child_count)];
+                let single = area(block) <= 2.0 / f64::from(m * n) * (1.0 + 1e-9);
+                let last = usize::from(block.level) + 1 == shot.levels;
+                assert_eq!(children.is_empty(), single || last, "{m} x {n}: block {k} at level {}", block.level);
+                if children.is_empty() {
+                    continue;
+                }
+                let sum: f64 = children.iter().map(|&c| area(&shot.blocks[usize::from(c)])).sum();
+                assert!((sum - area(block)).abs() <= 1e-12, "{m} x {n}: block {k}'s children cover {sum}");
+                let power: DVec3 = children
+                    .iter()
+                    .map(|&c| {
+                        let c = &shot.blocks[usize::from(c)];
+                        c.power * area(c)
+                    })
+                    .sum();
+                assert!((power / area(block) - block.power).length() <= 1e-12);
+                for &c in children {
+                    let c = &shot.blocks[usize::from(c)];
+                    assert_eq!(c.level, block.level + 1);
+                    assert!(c
+                        .corners
+                        .iter()
+                        .all(|p| p.cmpge(block.bounds.min - 1e-12).all() && p.cmple(block.bounds.max + 1e-12).all()));
+                }
+            }
         }
     }
 }
