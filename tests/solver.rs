@@ -748,3 +748,36 @@ fn every_element_of_a_large_receiver_gets_its_closed_form_point_form_factor() {
         assert!(worst <= 5e-4, "shadows {shadows}: worst relative error {worst:.2e}");
     }
 }
+
+#[test]
+fn every_element_near_a_shooter_with_elements_gets_its_closed_form_point_form_factor() {
+    // A 4 x 4 emitter of 16 x 16 elements 1 above a 16 x 16 receiver of 64 x 64 elements:
+    // tiles of receivers too near the emitter to see it whole see its blocks, and those
+    // far from a whole tile are interpolated (the rest refined row by row). The emitter
+    // is uniform, so the blocks' form factors must add up to the closed form for the
+    // whole emitter on every element, with and without shadow rays. (This caught a
+    // miscompiled interpolation in the AVX-512 band.)
+    for shadows in [0, 4] {
+        let src = format!(
+            "gn_material lamp radiosity reflect 0 0 0 emission 1 1 1\n\
+             gn_material grey radiosity reflect 0.5 0.5 0.5\n\
+             gn_model emitter recsurface {{{{0 0 1}} {{0 4 1}} {{4 0 1}}}} subdivide 1 1 elements 16 16 material lamp\n\
+             gn_model receiver recsurface {{{{-8 -8 0}} {{8 -8 0}} {{-8 8 0}}}} subdivide 1 1 elements 64 64 material grey\n\
+             gn_camera c eye 0 0 -5 lookat 0 0 0 shadows {shadows}\n\
+             gn_render c\n"
+        );
+        let (_, _, values) = receiver_form_factors_elements(&src);
+        assert_eq!(values.len(), 64 * 64);
+        let mut worst: (f64, usize) = (0.0, 0);
+        for (k, v) in values.iter().enumerate() {
+            let (i, j) = ((k % 64) as f64, (k / 64) as f64);
+            let (x, y) = (-8.0 + (i + 0.5) / 4.0, -8.0 + (j + 0.5) / 4.0);
+            let exact = point_to_parallel_rectangle(x, y, [0.0, 4.0, 0.0, 4.0], 1.0);
+            let error = (v - exact).abs() / exact;
+            if error > worst.0 {
+                worst = (error, k);
+            }
+        }
+        assert!(worst.0 <= 5e-4, "shadows {shadows}: worst relative error {:.2e} at element {}", worst.0, worst.1);
+    }
+}

@@ -2,8 +2,9 @@
 """Re-expresses a Gems room with elements: `with-elements.py SIZE K` writes
 gems-room-SIZE-eK.gn from gems-room-SIZE.gn. Each surface but the light, whose U x V
 patches become patches of about K x K elements: per side, P = round(U / K) patches of
-round(U / P) elements. The light, which reflects nothing, keeps its patches (they sample
-its visibility). Adds `overshoot 1.2` to gn_render."""
+round(U / P) elements. The light, which reflects nothing, needs no elements: its U x V
+patches become round(U / 2) x round(V / 2) (their four shadow rays each sample its
+visibility). Adds `overshoot 1.2` to gn_render."""
 import re
 import sys
 from pathlib import Path
@@ -18,8 +19,10 @@ for line in lines:
     if m:
         u, v = int(m.group(3)), int(m.group(4))
         if m.group(2) == "light":
-            patches += u * v
-            elements += u * v
+            pu, pv = max(1, round(u / 2)), max(1, round(v / 2))
+            line = f"{m.group(1)} subdivide {pu} {pv} {m.group(5)}"
+            patches += pu * pv
+            elements += pu * pv
         else:
             pu, pv = max(1, round(u / k)), max(1, round(v / k))
             eu, ev = max(1, round(u / pu)), max(1, round(v / pv))
@@ -32,7 +35,7 @@ for line in lines:
         line = (
             f"# 18 rectangles; {patches} patches, {elements} elements: the {size} room re-expressed with elements\n"
             f"# (each surface but the light split into patches of about {k} x {k} elements; the light, which\n"
-            "# reflects nothing, keeps its patches: they sample its visibility). Overshooting shots."
+            "# reflects nothing, as half as many patches each way: they sample its visibility). Overshooting shots."
         )
     out.append(line)
 text = "\n".join(out) + "\n"

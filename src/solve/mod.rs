@@ -78,7 +78,7 @@ use std::time::{Duration, Instant};
 
 use glam::DVec3;
 
-use crate::geom::Aabb;
+use crate::geom::{Aabb, Parallelogram};
 use crate::mesh::{Mesh, SurfaceMesh};
 use crate::scene::{Scene, SolveSettings};
 use kernel::{Frame, Kernel, Polygon, LANES};
@@ -189,6 +189,9 @@ const NEAR: f64 = 3.0;
 /// ratios to the point-to-point form factor, by `serendipity` (within 0.03% of the
 /// closed form in `tests/solver.rs`).
 const FAR_TILE: f64 = 1.5;
+/// Blocks a tile sorts at most into interpolated ones and ones its rows refine; with
+/// more, its rows refine from the whole patch.
+const MAX_TILE_BLOCKS: usize = 48;
 /// Shadows a tile keeps at most; with more it keeps its surface's whole list.
 const MAX_TILE_SHADOWS: usize = 64;
 /// Once the unshot power is below this fraction of the emitted power, shots are
@@ -236,11 +239,13 @@ struct Receiving {
     active: bool,
     /// Levels of the shooter's hierarchy prepared for it (1: the whole patch only).
     levels: usize,
-    /// Its polygons in the shot's list: for each prepared level, one per block (`None`
-    /// where a block is wholly behind the surface's plane).
-    polygons: std::ops::Range<usize>,
-    /// Its shadows, in the shot's list.
-    shadows: std::ops::Range<usize>,
+    /// The shooter's blocks as polygons in its frame: for each prepared level, one per
+    /// block (`None` where a block is wholly behind the surface's plane), in the
+    /// shooter's block order. (Kept from shot to shot: no allocation once grown.)
+    polygons: Vec<Option<Polygon>>,
+    /// The surfaces that may block its rays, and their shadows on its plane.
+    candidates: Vec<u32>,
+    shadows: Vec<Shadow>,
     /// Some ray target has no shadow projection: trace its rays.
     trace: bool,
     /// The shot's ray targets as this surface's receivers aim at them: those behind its
@@ -250,11 +255,10 @@ struct Receiving {
     /// by the light it stands for.
     targets_local: [DVec3; 4],
     shooter_normal: DVec3,
-    /// The shooter's centre in the surface's frame and its area, for the point-to-point
-    /// form factor far tiles interpolate against, and whether it is wholly in front of
-    /// the surface's plane (else its form factor is clipped, and not interpolated).
-    shooter_center: DVec3,
-    shooter_area: f64,
+    /// The shooter as a point in the surface's frame, for the point-to-point form factor
+    /// far tiles interpolate against, and whether it is wholly in front of the surface's
+    /// plane (else its form factors are clipped, and not interpolated).
+    point: PointShooter,
     unclipped: bool,
 }
 
@@ -273,6 +277,9 @@ struct Block {
     size: f64,
     children: [u16; 4],
     child_count: u8,
+    /// Its centre and area: the block as a point, for interpolated form factors.
+    center: DVec3,
+    area: f64,
 }
 
 /// The shooter of the current shot.
@@ -365,8 +372,6 @@ pub struct Solver<'m> {
     occluders: Occluders,
     /// The current shot.
     shooter: Shooter,
-    polygons: Vec<Option<Polygon>>,
-    shadows: Vec<Shadow>,
     /// Per surface, for the current shot.
     receiving: Vec<Receiving>,
     chunks: Vec<ChunkPower>,
@@ -450,8 +455,6 @@ impl<'m> Solver<'m> {
             chunk_elements,
             occluders: Occluders::new(mesh),
             shooter: Shooter::new(),
-            polygons: Vec::new(),
-            shadows: Vec::new(),
             chunks: vec![ChunkPower::default(); n.div_ceil(PATCH_CHUNK)],
             next: (0.0, None),
             scale,
@@ -561,65 +564,31 @@ impl<'m> Solver<'m> {
         let shot = &self.shooter;
 
         // Step 1: what each surface receives: the shooter's blocks clipped to its plane,
-        // its candidate occluders and their shadows.
-        let shooter_shape = &mesh.surfaces[shooter_surface].shape;
-        let any_power = shot.blocks.iter().any(|b| b.power.abs().max_element() > 0.0);
-        self.occluders.clear();
-        self.shadows.clear();
-        self.polygons.clear();
-        let mut updates = 0u64;
-        for (r, (sm, info)) in mesh.surfaces.iter().zip(&self.surfaces).enumerate() {
-            let mut rec = Receiving::default();
-            let facing = r != shooter_surface
-                && any_power
-                && info.reflect.max_element() > 0.0
-                && visibility::in_front(shooter_shape, &info.corners)
-                && visibility::in_front(&sm.shape, &corners);
-            if facing {
-                let whole = Polygon::new(&info.frame, &corners, normal, self.scale);
-                if let Some(whole) = whole {
-                    let first = self.polygons.len();
-                    self.polygons.push(Some(whole));
-                    let levels = shot.level_for(box_distance(&info.bounds, &shot.bounds), shot.levels) + 1;
-                    for l in 1..levels {
-                        for block in shot.level(l) {
-                            self.polygons.push(Polygon::new(&info.frame, &block.corners, normal, self.scale));
-                        }
-                    }
-                    rec = Receiving { active: true, levels, polygons: first..self.polygons.len(), ..rec };
-                }
-            }
-            self.occluders.add(mesh, r, rays > 0 && rec.active, shooter_surface, &corners);
-            let first = self.shadows.len();
-            if rec.active {
-                updates += sm.receiver_count() as u64;
-                let coords = PlaneCoords { sx: info.sx, tx: info.tx, ty: info.ty };
-                let count = if sm.has_elements { shot.sample_count } else { 1 };
-                let mut targets = if sm.has_elements { shot.samples } else { [shot.center; 4] };
-                for target in &mut targets[..count] {
-                    *target = visibility::target_in_front(&sm.shape, &corners, *target);
-                }
-                rec.targets = targets;
-                rec.targets_local = targets.map(|t| info.frame.local(t));
-                rec.shooter_normal = info.frame.local_dir(normal);
-                rec.shooter_center = info.frame.local(shot.center);
-                rec.shooter_area = mesh.patch_area[shooter];
-                rec.unclipped = corners.iter().all(|&c| info.frame.local(c).z > 1e-6 * self.scale);
-                let targets = &targets[..count];
-                for &o in self.occluders.candidates(r) {
-                    let occluder = &mesh.surfaces[o as usize].shape;
-                    for (k, &target) in targets.iter().enumerate() {
-                        match Shadow::cast(occluder, &info.frame, &coords, target, k as u8, self.scale) {
-                            Cast::Shadow(sh) => self.shadows.push(sh),
-                            Cast::None => {}
-                            Cast::Trace => rec.trace = true,
-                        }
-                    }
-                }
-            }
-            rec.shadows = first..self.shadows.len();
-            self.receiving[r] = rec;
+        // its candidate occluders and their shadows. (Sequential: in parallel, the
+        // hand-offs cost more than the work, twice the time on the 2k room.)
+        let prep = ReceivingContext {
+            mesh,
+            occluders: &self.occluders,
+            shooter_shape: &mesh.surfaces[shooter_surface].shape,
+            shooter_surface,
+            shooter,
+            corners,
+            normal,
+            any_power: shot.blocks.iter().any(|b| b.power.abs().max_element() > 0.0),
+            shot,
+            rays,
+            scale: self.scale,
+        };
+        for (r, (rec, info)) in self.receiving.iter_mut().zip(&self.surfaces).enumerate() {
+            prep.prepare(r, info, rec);
         }
+        let updates: u64 = mesh
+            .surfaces
+            .iter()
+            .zip(&self.receiving)
+            .filter(|(_, r)| r.active)
+            .map(|(s, _)| s.receiver_count() as u64)
+            .sum();
 
         // Step 2: the receivers, band by band (coarse: the patch centres).
         let coarse = mesh.patch_count() >= COARSE_PATCHES
@@ -630,9 +599,6 @@ impl<'m> Solver<'m> {
             receivers: if coarse { &self.coarse_surfaces } else { &mesh.surfaces },
             surfaces: &self.surfaces,
             receiving: &self.receiving,
-            occluders: &self.occluders,
-            polygons: &self.polygons,
-            shadows: &self.shadows,
             shooter: &self.shooter,
             rays,
             kernel: self.kernel,
@@ -722,6 +688,8 @@ impl<'m> Solver<'m> {
                         size: block_size,
                         children: [0; 4],
                         child_count: 0,
+                        center: p(cs, ct),
+                        area: ((s1 - s0) * es).cross((t1 - t0) * et).length(),
                     });
                     size = size.max(block_size);
                     // Its parent: the block of the level above holding its first element
@@ -1151,31 +1119,31 @@ fn gather_chunk(
                 let mut sum = DVec3::ZERO;
                 // The patch's unshot power, element by element (overshooting can leave
                 // elements of both signs, which a patch mean would hide).
-                let mut size = 0.0;
+                let size;
                 if let Some(coarse) = ctx.coarse {
                     // Each quarter's elements: its coarse receiver's increment (the
                     // quarters of `coarse_receiver`).
                     let csm = &coarse[s];
                     let [cm, cn] = csm.elements;
+                    let mut sizes = Lanes::default();
                     for b in 0..cn {
                         for a in 0..cm {
                             let inc = d.get(csm.receiver(pi * cm + a, pj * cn + b));
                             let (i0, i1) = ((a * m).div_ceil(cm), ((a + 1) * m).div_ceil(cm));
                             for j in (b * n).div_ceil(cn)..((b + 1) * n).div_ceil(cn) {
                                 let e = e0 + (j * m) as usize;
-                                for e in e + i0 as usize..e + i1 as usize {
-                                    ur[e] += inc.x;
-                                    ug[e] += inc.y;
-                                    ub[e] += inc.z;
-                                    size += ur[e].abs() + ug[e].abs() + ub[e].abs();
-                                }
+                                let run = e + i0 as usize..e + i1 as usize;
+                                let rows = [&mut ur[run.clone()], &mut ug[run.clone()], &mut ub[run]];
+                                add_constant(rows, inc, &mut sizes);
                             }
                             sum += inc * f64::from((i1 - i0) * (((b + 1) * n).div_ceil(cn) - (b * n).div_ceil(cn)));
                         }
                     }
+                    size = sizes.total();
                 } else if sm.vertex_receivers {
                     // Each element: the mean of its four vertices.
                     let base = sm.receiver(pi * m, pj * n);
+                    let mut sizes = Lanes::default();
                     for j in 0..n as usize {
                         let row = base + j * cols;
                         for i in 0..m as usize {
@@ -1191,31 +1159,27 @@ fn gather_chunk(
                             ur[e] += inc.x;
                             ug[e] += inc.y;
                             ub[e] += inc.z;
-                            size += ur[e].abs() + ug[e].abs() + ub[e].abs();
+                            sizes.add(i, ur[e].abs() + ug[e].abs() + ub[e].abs());
                             sum += inc;
                         }
                     }
+                    size = sizes.total();
                 } else {
                     // Each element is its centre's receiver: row by row, slices that
                     // line up (so the loop vectorises).
+                    // (Sums in lanes: one running sum would chain every addition.)
                     let base = sm.receiver(pi * m, pj * n);
                     let m = m as usize;
-                    let (mut sr, mut sg, mut sb) = (0.0, 0.0, 0.0);
+                    let (mut sizes, mut sr, mut sg, mut sb) =
+                        (Lanes::default(), Lanes::default(), Lanes::default(), Lanes::default());
                     for j in 0..n as usize {
                         let (k, e) = (base + j * cols, e0 + j * m);
                         let (dr, dg, db) = (&d.r[k..k + m], &d.g[k..k + m], &d.b[k..k + m]);
                         let (er, eg, eb) = (&mut ur[e..e + m], &mut ug[e..e + m], &mut ub[e..e + m]);
-                        for i in 0..m {
-                            er[i] += dr[i];
-                            eg[i] += dg[i];
-                            eb[i] += db[i];
-                            size += er[i].abs() + eg[i].abs() + eb[i].abs();
-                            sr += dr[i];
-                            sg += dg[i];
-                            sb += db[i];
-                        }
+                        add_row([er, eg, eb], [dr, dg, db], &mut sizes, [&mut sr, &mut sg, &mut sb]);
                     }
-                    sum = DVec3::new(sr, sg, sb);
+                    size = sizes.total();
+                    sum = DVec3::new(sr.total(), sg.total(), sb.total());
                 }
                 let inc = sum / per_patch as f64;
                 radiosity[q - first_patch] += inc;
@@ -1236,6 +1200,152 @@ fn gather_chunk(
     power_out
 }
 
+/// A sum kept in `LANES` independent parts (by index), added up in a fixed order at the
+/// end: independent additions vectorise where one running sum would wait for each
+/// addition before the next, and the result still does not depend on threads.
+#[derive(Clone, Copy, Default)]
+struct Lanes([f64; LANES]);
+
+impl Lanes {
+    #[inline(always)]
+    fn add(&mut self, i: usize, v: f64) {
+        self.0[i % LANES] += v;
+    }
+
+    #[inline(always)]
+    fn total(&self) -> f64 {
+        self.0.iter().sum()
+    }
+}
+
+/// Adds a row of receivers' increments `d` to elements' unshot radiosity `e` (RGB), and
+/// to `sizes` the elements' new sizes |r| + |g| + |b| and to `sums` the increments: in
+/// whole vectors of `LANES`, then the rest.
+#[inline(always)]
+fn add_row([er, eg, eb]: [&mut [f64]; 3], [dr, dg, db]: [&[f64]; 3], sizes: &mut Lanes, sums: [&mut Lanes; 3]) {
+    let whole = er.len() / LANES * LANES;
+    let [sr, sg, sb] = sums;
+    for c in (0..whole).step_by(LANES) {
+        let (er, eg, eb) = (&mut er[c..c + LANES], &mut eg[c..c + LANES], &mut eb[c..c + LANES]);
+        let (dr, dg, db) = (&dr[c..c + LANES], &dg[c..c + LANES], &db[c..c + LANES]);
+        for l in 0..LANES {
+            er[l] += dr[l];
+            eg[l] += dg[l];
+            eb[l] += db[l];
+            sizes.0[l] += er[l].abs() + eg[l].abs() + eb[l].abs();
+            sr.0[l] += dr[l];
+            sg.0[l] += dg[l];
+            sb.0[l] += db[l];
+        }
+    }
+    for i in whole..er.len() {
+        er[i] += dr[i];
+        eg[i] += dg[i];
+        eb[i] += db[i];
+        sizes.add(i, er[i].abs() + eg[i].abs() + eb[i].abs());
+        sr.add(i, dr[i]);
+        sg.add(i, dg[i]);
+        sb.add(i, db[i]);
+    }
+}
+
+/// Adds the same increment `inc` to a row of elements' unshot radiosity, and their new
+/// sizes to `sizes`.
+#[inline(always)]
+fn add_constant([er, eg, eb]: [&mut [f64]; 3], inc: DVec3, sizes: &mut Lanes) {
+    let whole = er.len() / LANES * LANES;
+    for c in (0..whole).step_by(LANES) {
+        let (er, eg, eb) = (&mut er[c..c + LANES], &mut eg[c..c + LANES], &mut eb[c..c + LANES]);
+        for l in 0..LANES {
+            er[l] += inc.x;
+            eg[l] += inc.y;
+            eb[l] += inc.z;
+            sizes.0[l] += er[l].abs() + eg[l].abs() + eb[l].abs();
+        }
+    }
+    for i in whole..er.len() {
+        er[i] += inc.x;
+        eg[i] += inc.y;
+        eb[i] += inc.z;
+        sizes.add(i, er[i].abs() + eg[i].abs() + eb[i].abs());
+    }
+}
+
+/// What step 1 of a shot reads: the shooter, for each receiving surface.
+struct ReceivingContext<'a> {
+    mesh: &'a Mesh,
+    occluders: &'a Occluders,
+    shooter_shape: &'a Parallelogram,
+    shooter_surface: usize,
+    shooter: usize,
+    corners: [DVec3; 4],
+    normal: DVec3,
+    /// Some block of the shooter has light to send (else no surface receives).
+    any_power: bool,
+    shot: &'a Shooter,
+    rays: u8,
+    scale: f64,
+}
+
+impl ReceivingContext<'_> {
+    /// Fills surface `r`'s part of the shot (`rec`, reusing its buffers).
+    fn prepare(&self, r: usize, info: &SurfaceInfo, rec: &mut Receiving) {
+        let (mesh, shot, corners, normal) = (self.mesh, self.shot, &self.corners, self.normal);
+        let sm = &mesh.surfaces[r];
+        rec.active = false;
+        rec.trace = false;
+        rec.polygons.clear();
+        rec.candidates.clear();
+        rec.shadows.clear();
+        let facing = r != self.shooter_surface
+            && self.any_power
+            && info.reflect.max_element() > 0.0
+            && visibility::in_front(self.shooter_shape, &info.corners)
+            && visibility::in_front(&sm.shape, corners);
+        if !facing {
+            return;
+        }
+        let Some(whole) = Polygon::new(&info.frame, corners, normal, self.scale) else { return };
+        rec.polygons.push(Some(whole));
+        rec.levels = shot.level_for(box_distance(&info.bounds, &shot.bounds), shot.levels) + 1;
+        for l in 1..rec.levels {
+            for block in shot.level(l) {
+                rec.polygons.push(Polygon::new(&info.frame, &block.corners, normal, self.scale));
+            }
+        }
+        rec.active = true;
+        let count = if sm.has_elements { shot.sample_count } else { 1 };
+        let mut targets = if sm.has_elements { shot.samples } else { [shot.center; 4] };
+        for target in &mut targets[..count] {
+            *target = visibility::target_in_front(&sm.shape, corners, *target);
+        }
+        rec.targets = targets;
+        rec.targets_local = targets.map(|t| info.frame.local(t));
+        rec.shooter_normal = info.frame.local_dir(normal);
+        rec.point = PointShooter {
+            center: info.frame.local(shot.center),
+            normal: rec.shooter_normal,
+            area: mesh.patch_area[self.shooter],
+        };
+        rec.unclipped = corners.iter().all(|&c| info.frame.local(c).z > 1e-6 * self.scale);
+        if self.rays == 0 {
+            return;
+        }
+        self.occluders.fill(mesh, r, self.shooter_surface, corners, &mut rec.candidates);
+        let coords = PlaneCoords { sx: info.sx, tx: info.tx, ty: info.ty };
+        for &o in &rec.candidates {
+            let occluder = &mesh.surfaces[o as usize].shape;
+            for (k, &target) in targets[..count].iter().enumerate() {
+                match Shadow::cast(occluder, &info.frame, &coords, target, k as u8, self.scale) {
+                    Cast::Shadow(sh) => rec.shadows.push(sh),
+                    Cast::None => {}
+                    Cast::Trace => rec.trace = true,
+                }
+            }
+        }
+    }
+}
+
 /// What step 2 of a shot reads.
 struct ShotContext<'a> {
     mesh: &'a Mesh,
@@ -1243,9 +1353,6 @@ struct ShotContext<'a> {
     receivers: &'a [SurfaceMesh],
     surfaces: &'a [SurfaceInfo],
     receiving: &'a [Receiving],
-    occluders: &'a Occluders,
-    polygons: &'a [Option<Polygon>],
-    shadows: &'a [Shadow],
     shooter: &'a Shooter,
     rays: u8,
     kernel: Kernel,
@@ -1276,13 +1383,15 @@ impl ShotContext<'_> {
         let BandSlices { r: out_r, g: out_g, b: out_b, dr, dg, db } = out;
         let sm = &self.receivers[s];
         let info = &self.surfaces[s];
-        let polygons = &self.polygons[rec.polygons.clone()];
+        let polygons = &rec.polygons[..];
         let shooter = self.shooter;
         let (cols, _) = sm.receiver_grid();
         let cols_us = cols as usize;
-        let shadows = &self.shadows[rec.shadows.clone()];
-        let candidates = self.occluders.candidates(s);
+        let shadows = &rec.shadows[..];
+        let candidates = &rec.candidates[..];
         let mut cache: Option<u32> = None;
+        let mut tile_blocks =
+            TileBlocks { interpolated: [InterpolatedBlock::default(); MAX_TILE_BLOCKS], refined: [0; MAX_TILE_BLOCKS] };
         let mut col0 = 0;
         while col0 < cols {
             let ncol = (LANES as u32).min(cols - col0);
@@ -1321,9 +1430,23 @@ impl ShotContext<'_> {
             // per receiver), so eight exact values (its corners and edge midpoints) give
             // the rest by quadratic serendipity interpolation, at an eighth of the
             // kernel's work.
+            let xi = tile_xi(&tile, &ss);
             let far = !matches!(view, View::Blocked) && self.far_tile(sm, &tile, &ss, rec.levels);
-            let nodes = if far { self.tile_nodes(sm, info, &tile, &ss, polygons, rec) } else { None };
+            let nodes = match &polygons[0] {
+                Some(poly) if far && rec.unclipped => {
+                    self.tile_nodes(sm, info, &tile, &ss, poly, &rec.point).map(|f| (f, xi))
+                }
+                _ => None,
+            };
             let far = nodes.is_some();
+            // Near the shooter: the blocks far from the whole tile interpolate as the
+            // whole shooter does for far tiles; the rows refine the others.
+            let split = if far || matches!(view, View::Blocked) {
+                None
+            } else {
+                self.split_blocks(sm, info, &tile, &ss, polygons, rec, &mut tile_blocks)
+            };
+            let (t_lo, t_hi) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow.max(2) - 1));
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
                 let row = r * cols_us + col0 as usize;
                 let mut delta = [[0.0f64; LANES]; 3];
@@ -1344,7 +1467,7 @@ impl ShotContext<'_> {
                         if let Some((f8, xi)) = &nodes {
                             let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
                             let eta = 2.0 * (t - t0) / (t1 - t0) - 1.0;
-                            let point = point_form_factor(rec, &x, &y);
+                            let point = point_form_factor(&rec.point, &x, &y);
                             for l in 0..LANES {
                                 f[l] = serendipity(f8, xi[l], eta) * point[l];
                             }
@@ -1398,12 +1521,30 @@ impl ShotContext<'_> {
                         // Depth first from the whole patch (too near, or level would be
                         // 0): a block at least NEAR times its size from the row shoots
                         // whole, a nearer one as its children (if prepared for this surface).
-                        let mut stack = [0u16; 4 * MAX_LEVEL + 4];
+                        let stratum_of = |block: &Block| if sm.has_elements { usize::from(block.stratum) } else { 0 };
+                        let mut stack = [0u16; 4 * MAX_LEVEL + MAX_TILE_BLOCKS];
                         let mut top = 0;
-                        let root = &shooter.blocks[0];
-                        stack[..usize::from(root.child_count)]
-                            .copy_from_slice(&root.children[..usize::from(root.child_count)]);
-                        top += usize::from(root.child_count);
+                        if let Some((interpolated, refined)) = split {
+                            let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
+                            for ib in &tile_blocks.interpolated[..interpolated] {
+                                let block = &shooter.blocks[usize::from(ib.block)];
+                                let point = point_form_factor(&ib.point, &x, &y);
+                                let vs = &vr[stratum_of(block)];
+                                for l in 0..LANES {
+                                    let fv = serendipity(&ib.nodes, xi[l], eta) * point[l] * vs[l];
+                                    delta[0][l] += block.power.x * fv;
+                                    delta[1][l] += block.power.y * fv;
+                                    delta[2][l] += block.power.z * fv;
+                                }
+                            }
+                            stack[..refined].copy_from_slice(&tile_blocks.refined[..refined]);
+                            top = refined;
+                        } else {
+                            let root = &shooter.blocks[0];
+                            stack[..usize::from(root.child_count)]
+                                .copy_from_slice(&root.children[..usize::from(root.child_count)]);
+                            top += usize::from(root.child_count);
+                        }
                         while top > 0 {
                             top -= 1;
                             let b = usize::from(stack[top]);
@@ -1419,8 +1560,7 @@ impl ShotContext<'_> {
                             }
                             let Some(poly) = &polygons[b] else { continue };
                             self.kernel.row(poly, &x, &y, &mut f);
-                            let stratum = if sm.has_elements { usize::from(block.stratum) } else { 0 };
-                            let vs = &vr[stratum];
+                            let vs = &vr[stratum_of(block)];
                             for l in 0..LANES {
                                 let fv = f[l] * vs[l];
                                 delta[0][l] += block.power.x * fv;
@@ -1472,11 +1612,15 @@ impl ShotContext<'_> {
         distance >= FAR_TILE * diagonal && self.shooter.level_for(distance, levels) == 0
     }
 
-    /// The exact form factors at a tile's eight serendipity nodes, and each lane's
-    /// coordinate xi in [-1, 1] across the tile; `None` if the shooter is wholly behind
-    /// the receiving plane.
+    /// For a tile too near the shooter to see it whole: its blocks (refined from the whole
+    /// patch while the tile is nearer than `NEAR` times their size) sorted into those at
+    /// least `FAR_TILE` diagonals from the tile, whose form factors it interpolates, and
+    /// the rest, which each row refines as its own distance asks. Returns how many of
+    /// each; `None` where the tile is too small, the shooter not wholly in front of the
+    /// plane (form factors clipped) or the blocks too many.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn tile_nodes(
+    fn split_blocks(
         &self,
         sm: &SurfaceMesh,
         info: &SurfaceInfo,
@@ -1484,11 +1628,74 @@ impl ShotContext<'_> {
         ss: &[f64; LANES],
         polygons: &[Option<Polygon>],
         rec: &Receiving,
-    ) -> Option<([f64; LANES], [f64; LANES])> {
-        if !rec.unclipped {
+        out: &mut TileBlocks,
+    ) -> Option<(usize, usize)> {
+        if !rec.unclipped || tile.ncol < 3 || tile.nrow < 3 || rec.levels < 2 {
             return None;
         }
-        let poly = polygons[0].as_ref()?;
+        let shooter = self.shooter;
+        let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
+        let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
+        let corners = [sm.shape.point(s0, t0), sm.shape.point(s1, t0), sm.shape.point(s1, t1), sm.shape.point(s0, t1)];
+        let tile_box = Aabb::from_points(&corners);
+        let diagonal = (corners[2] - corners[0]).length().max((corners[3] - corners[1]).length());
+        let root = &shooter.blocks[0];
+        if NEAR * root.size <= box_distance(&tile_box, &root.bounds) {
+            return None;
+        }
+        let mut stack = [0u16; 4 * MAX_LEVEL + 4];
+        let children = usize::from(root.child_count);
+        stack[..children].copy_from_slice(&root.children[..children]);
+        let mut top = children;
+        let (mut interpolated, mut refined) = (0, 0);
+        while top > 0 {
+            top -= 1;
+            let b = usize::from(stack[top]);
+            let block = &shooter.blocks[b];
+            let distance = box_distance(&tile_box, &block.bounds);
+            let children = usize::from(block.child_count);
+            let whole = NEAR * block.size <= distance;
+            if !whole && children > 0 && usize::from(block.level) + 1 < rec.levels {
+                stack[top..top + children].copy_from_slice(&block.children[..children]);
+                top += children;
+                continue;
+            }
+            let Some(poly) = &polygons[b] else { continue };
+            if whole && distance >= FAR_TILE * diagonal {
+                let point = PointShooter {
+                    center: info.frame.local(block.center),
+                    normal: rec.shooter_normal,
+                    area: block.area,
+                };
+                if let Some(nodes) = self.tile_nodes(sm, info, tile, ss, poly, &point) {
+                    *out.interpolated.get_mut(interpolated)? = InterpolatedBlock { block: b as u16, nodes, point };
+                    interpolated += 1;
+                    continue;
+                }
+            }
+            *out.refined.get_mut(refined)? = b as u16;
+            refined += 1;
+        }
+        Some((interpolated, refined))
+    }
+
+    /// The form factors to `poly` at a tile's eight serendipity nodes, as ratios to the
+    /// point-to-point form factor to `point`; `None` where one is not finite and positive.
+    ///
+    /// Never inlined: inlined into the AVX-512 band (rustc 1.95), its node ratios came
+    /// out wrong for blocks (a 3.5% error that the debug build, AVX2 and portable code do
+    /// not show; `tests/solver.rs`, `every_element_near_a_shooter_with_elements...`).
+    /// Called once per tile and polygon, it costs nothing measurable out of line.
+    #[inline(never)]
+    fn tile_nodes(
+        &self,
+        sm: &SurfaceMesh,
+        info: &SurfaceInfo,
+        tile: &Tile,
+        ss: &[f64; LANES],
+        poly: &Polygon,
+        point: &PointShooter,
+    ) -> Option<[f64; LANES]> {
         let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
         let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
         let mut x = [0.0; LANES];
@@ -1503,18 +1710,14 @@ impl ShotContext<'_> {
         self.kernel.row(poly, &x, &y, &mut f);
         // Interpolate the ratio to the point-to-point form factor, which carries the
         // fast 1 / r^4 and cosine variation: the ratio is nearly constant.
-        let point = point_form_factor(rec, &x, &y);
+        let point = point_form_factor(point, &x, &y);
         for (f, p) in f.iter_mut().zip(&point) {
             if !(*p > 0.0 && f.is_finite()) {
                 return None;
             }
             *f /= p;
         }
-        let mut xi = [0.0; LANES];
-        for (l, v) in xi.iter_mut().enumerate() {
-            *v = 2.0 * (ss[l] - s0) / (s1 - s0) - 1.0;
-        }
-        Some((f, xi))
+        Some(f)
     }
 
     /// The weights of the ray targets for a receiver of `sm` in a whole-patch shot.
@@ -1747,12 +1950,37 @@ fn band_avx2(ctx: &ShotContext, band: &Band, out: BandSlices) {
 const SERENDIPITY: [(f64, f64); LANES] =
     [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (0.0, -1.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)];
 
+/// A block far from a whole tile: its form factors' serendipity nodes there (ratios to
+/// the point form factor of `point`).
+#[derive(Clone, Copy, Debug, Default)]
+struct InterpolatedBlock {
+    block: u16,
+    nodes: [f64; LANES],
+    point: PointShooter,
+}
+
+/// A tile's blocks when it is near the shooter: `interpolated[..n]` far from the whole
+/// tile, and `refined[..m]` the ones each row refines as its own distance asks.
+struct TileBlocks {
+    interpolated: [InterpolatedBlock; MAX_TILE_BLOCKS],
+    refined: [u16; MAX_TILE_BLOCKS],
+}
+
+/// A shooting polygon as a point: its centre and normal in a receiving plane's frame, and
+/// its area.
+#[derive(Clone, Copy, Debug, Default)]
+struct PointShooter {
+    center: DVec3,
+    normal: DVec3,
+    area: f64,
+}
+
 /// The point-to-point form factor from receivers (x, y) of a plane (its frame's
-/// coordinates) to the shooter as a point at its centre: A cos cos / (pi r^2).
+/// coordinates) to a polygon as a point at its centre: A cos cos / (pi r^2).
 #[inline(always)]
-fn point_form_factor(rec: &Receiving, x: &[f64; LANES], y: &[f64; LANES]) -> [f64; LANES] {
-    let (c, n) = (rec.shooter_center, rec.shooter_normal);
-    let k = rec.shooter_area / std::f64::consts::PI;
+fn point_form_factor(point: &PointShooter, x: &[f64; LANES], y: &[f64; LANES]) -> [f64; LANES] {
+    let (c, n) = (point.center, point.normal);
+    let k = point.area / std::f64::consts::PI;
     let mut out = [0.0; LANES];
     for l in 0..LANES {
         let (dx, dy) = (c.x - x[l], c.y - y[l]);
@@ -1774,6 +2002,17 @@ fn serendipity(f: &[f64; LANES], xi: f64, eta: f64) -> f64 {
         + f[2] * xp * yp * (xi + eta - 1.0)
         + f[3] * xm * yp * (-xi + eta - 1.0))
         + 0.5 * (f[4] * xx * ym + f[5] * xp * yy + f[6] * xx * yp + f[7] * xm * yy)
+}
+
+/// Each lane's coordinate xi in [-1, 1] across a tile (of at least two columns).
+#[inline(always)]
+fn tile_xi(tile: &Tile, ss: &[f64; LANES]) -> [f64; LANES] {
+    let (s0, s1) = (ss[0], ss[tile.ncol.max(2) as usize - 1]);
+    let mut xi = [0.0; LANES];
+    for (l, v) in xi.iter_mut().enumerate() {
+        *v = 2.0 * (ss[l] - s0) / (s1 - s0) - 1.0;
+    }
+    xi
 }
 
 /// A tile's view of the shooter.

@@ -50,56 +50,35 @@ pub const CORNER_INSET: f64 = 1e-4;
 /// Most vertices of a shadow: a quadrilateral cut by two planes.
 const SHADOW_VERTICES: usize = 6;
 
-/// The scene's surfaces as occluders: a BVH over them and per-shot candidate lists.
+/// The scene's surfaces as occluders: a BVH over them, for per-shot candidate lists.
 pub struct Occluders {
     bvh: Bvh,
-    /// `list[offsets[r]..offsets[r + 1]]`: candidates for receiving surface `r`.
-    offsets: Vec<usize>,
-    list: Vec<u32>,
 }
 
 impl Occluders {
     pub fn new(mesh: &Mesh) -> Occluders {
-        Occluders {
-            bvh: Bvh::new(mesh.surfaces.iter().map(|s| s.shape).collect()),
-            offsets: vec![0; mesh.surfaces.len() + 1],
-            list: Vec::new(),
-        }
+        Occluders { bvh: Bvh::new(mesh.surfaces.iter().map(|s| s.shape).collect()) }
     }
 
-    /// Starts a shot's lists. Then call [`Occluders::add`] for every surface in order.
-    pub fn clear(&mut self) {
-        self.list.clear();
-        self.offsets[0] = 0;
-    }
-
-    /// Fills receiving surface `r`'s candidates for a shot from a patch of surface
-    /// `shooter_surface` with corners `shooter`; `wanted` false leaves the list empty.
-    /// Reuses its buffers: no allocation once they have grown.
-    pub fn add(&mut self, mesh: &Mesh, r: usize, wanted: bool, shooter_surface: usize, shooter: &[DVec3; 4]) {
-        if wanted {
-            let receiver = &mesh.surfaces[r].shape;
-            let shooter_plane = &mesh.surfaces[shooter_surface].shape;
-            let shaft_box = crate::geom::Aabb::from_points(shooter).union(receiver.aabb());
-            let list = &mut self.list;
-            let start = list.len();
-            self.bvh.overlapping(&shaft_box, |o| {
-                if o == r || o == shooter_surface {
-                    return;
-                }
-                let corners = mesh.surfaces[o].shape.corners();
-                if in_front(shooter_plane, &corners) && in_front(receiver, &corners) {
-                    list.push(o as u32);
-                }
-            });
-            // Leaf order depends on the tree, not the scene order: sort for a stable list.
-            list[start..].sort_unstable();
-        }
-        self.offsets[r + 1] = self.list.len();
-    }
-
-    pub fn candidates(&self, receiver_surface: usize) -> &[u32] {
-        &self.list[self.offsets[receiver_surface]..self.offsets[receiver_surface + 1]]
+    /// Receiving surface `r`'s candidate occluders for a shot from a patch of surface
+    /// `shooter_surface` with corners `shooter`, into `list` (cleared first; no
+    /// allocation once it has grown), in surface order.
+    pub fn fill(&self, mesh: &Mesh, r: usize, shooter_surface: usize, shooter: &[DVec3; 4], list: &mut Vec<u32>) {
+        list.clear();
+        let receiver = &mesh.surfaces[r].shape;
+        let shooter_plane = &mesh.surfaces[shooter_surface].shape;
+        let shaft_box = crate::geom::Aabb::from_points(shooter).union(receiver.aabb());
+        self.bvh.overlapping(&shaft_box, |o| {
+            if o == r || o == shooter_surface {
+                return;
+            }
+            let corners = mesh.surfaces[o].shape.corners();
+            if in_front(shooter_plane, &corners) && in_front(receiver, &corners) {
+                list.push(o as u32);
+            }
+        });
+        // Leaf order depends on the tree, not the scene order: sort for a stable list.
+        list.sort_unstable();
     }
 }
 
