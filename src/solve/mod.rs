@@ -188,7 +188,7 @@ const NEAR: f64 = 3.0;
 /// in front of its plane) has its form factors interpolated from eight exact ones: their
 /// ratios to the point-to-point form factor, by `serendipity` (within 0.03% of the
 /// closed form in `tests/solver.rs`).
-const FAR_TILE: f64 = 1.5;
+const FAR_TILE: f64 = 1.1;
 /// Blocks a tile sorts at most into interpolated ones and ones its rows refine; with
 /// more, its rows refine from the whole patch.
 const MAX_TILE_BLOCKS: usize = 48;
