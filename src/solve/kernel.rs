@@ -124,6 +124,14 @@ impl Polygon {
     }
 }
 
+impl Polygon {
+    /// Whether it is the shooter's quadrilateral itself, above the plane (unclipped, or
+    /// touching the plane along an edge or at a corner, clipped only by the margin).
+    pub fn is_whole_quad(&self) -> bool {
+        self.count == 4 && self.pz[..4].iter().all(|&z| z > 0.0)
+    }
+}
+
 /// Fused or separate multiply-add: the same kernel source is compiled with hardware FMA
 /// (inside `target_feature` functions) or without.
 trait Arith {

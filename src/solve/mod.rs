@@ -191,7 +191,7 @@ const NEAR: f64 = 3.0;
 const FAR_TILE: f64 = 1.1;
 /// Blocks a tile sorts at most into interpolated ones and ones its rows refine; with
 /// more, its rows refine from the whole patch.
-const MAX_TILE_BLOCKS: usize = 48;
+const MAX_TILE_BLOCKS: usize = 160;
 /// Shadows a tile keeps at most; with more it keeps its surface's whole list.
 const MAX_TILE_SHADOWS: usize = 64;
 /// Once the unshot power is below this fraction of the emitted power, shots are
@@ -256,10 +256,8 @@ struct Receiving {
     targets_local: [DVec3; 4],
     shooter_normal: DVec3,
     /// The shooter as a point in the surface's frame, for the point-to-point form factor
-    /// far tiles interpolate against, and whether it is wholly in front of the surface's
-    /// plane (else its form factors are clipped, and not interpolated).
+    /// far tiles interpolate against.
     point: PointShooter,
-    unclipped: bool,
 }
 
 /// A block of the shooting patch's elements, shooting as one polygon.
@@ -410,7 +408,7 @@ impl<'m> Solver<'m> {
             let (cols, rows) = sm.receiver_grid();
             let mut row0 = 0;
             while row0 < rows {
-                let band_rows = BAND_ROWS.min(rows - row0);
+                let band_rows = tile_span(rows - row0, BAND_ROWS);
                 let start = sm.first_receiver as usize + row0 as usize * cols as usize;
                 bands.push(Band { surface: s as u32, row0, rows: band_rows, start });
                 row0 += band_rows;
@@ -425,7 +423,7 @@ impl<'m> Solver<'m> {
             let (cols, rows) = sm.receiver_grid();
             let mut row0 = 0;
             while row0 < rows {
-                let band_rows = BAND_ROWS.min(rows - row0);
+                let band_rows = tile_span(rows - row0, BAND_ROWS);
                 let start = sm.first_receiver as usize + row0 as usize * cols as usize;
                 coarse_bands.push(Band { surface: s as u32, row0, rows: band_rows, start });
                 row0 += band_rows;
@@ -609,7 +607,7 @@ impl<'m> Solver<'m> {
             (&mut self.receiver_radiosity, &mut self.delta, &self.bands)
         };
         let slices = BandSlices { r: &mut c.r, g: &mut c.g, b: &mut c.b, dr: &mut d.r, dg: &mut d.g, db: &mut d.b };
-        run_bands(bands, slices, 0, &|band, out| ctx.band(band, out));
+        run_bands(bands, slices, 0, &|band, out, scratch| ctx.band(band, out, scratch));
 
         // Step 3: the shooter keeps what it overshot (negative unshot radiosity, taken
         // back by later shots); the receiving patches gather; the next shooter.
@@ -970,7 +968,7 @@ impl<'a> BandSlices<'a> {
 /// `BAND_GRAIN` receivers. `out` starts at receiver `base`.
 fn run_bands<F>(bands: &[Band], out: BandSlices, base: usize, op: &F)
 where
-    F: Fn(&Band, BandSlices) + Sync,
+    F: Fn(&Band, BandSlices, &mut TileBlocks) + Sync,
 {
     if bands.len() > 1 && out.len() > BAND_GRAIN {
         let mid = bands.len() / 2;
@@ -981,10 +979,11 @@ where
     }
     let mut rest = out;
     let mut offset = base;
+    let mut scratch = TileBlocks::new();
     for (k, band) in bands.iter().enumerate() {
         let end = bands.get(k + 1).map_or(offset + rest.len(), |next| next.start);
         let (this, tail) = rest.split_at(end - offset);
-        op(band, this);
+        op(band, this, &mut scratch);
         rest = tail;
         offset = end;
     }
@@ -1327,7 +1326,6 @@ impl ReceivingContext<'_> {
             normal: rec.shooter_normal,
             area: mesh.patch_area[self.shooter],
         };
-        rec.unclipped = corners.iter().all(|&c| info.frame.local(c).z > 1e-6 * self.scale);
         if self.rays == 0 {
             return;
         }
@@ -1361,20 +1359,20 @@ struct ShotContext<'a> {
 impl ShotContext<'_> {
     /// One band's receivers. Compiled for the kernel's instruction set, so the culling
     /// and shading loops vectorise as the kernel does.
-    fn band(&self, band: &Band, out: BandSlices) {
+    fn band(&self, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
         match self.kernel {
             // SAFETY: `Kernel::detect` chose these variants only where the CPU has the
             // features.
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { band_avx512(self, band, out) },
+            Kernel::Avx512 => unsafe { band_avx512(self, band, out, scratch) },
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { band_avx2(self, band, out) },
-            Kernel::Portable => self.band_impl(band, out),
+            Kernel::Avx2 => unsafe { band_avx2(self, band, out, scratch) },
+            Kernel::Portable => self.band_impl(band, out, scratch),
         }
     }
 
     #[inline(always)]
-    fn band_impl(&self, band: &Band, out: BandSlices) {
+    fn band_impl(&self, band: &Band, out: BandSlices, tile_blocks: &mut TileBlocks) {
         let s = band.surface as usize;
         let rec = &self.receiving[s];
         if !rec.active {
@@ -1390,11 +1388,9 @@ impl ShotContext<'_> {
         let shadows = &rec.shadows[..];
         let candidates = &rec.candidates[..];
         let mut cache: Option<u32> = None;
-        let mut tile_blocks =
-            TileBlocks { interpolated: [InterpolatedBlock::default(); MAX_TILE_BLOCKS], refined: [0; MAX_TILE_BLOCKS] };
         let mut col0 = 0;
         while col0 < cols {
-            let ncol = (LANES as u32).min(cols - col0);
+            let ncol = tile_span(cols - col0, LANES as u32);
             let n = ncol as usize;
             let tile = Tile { col0, row0: band.row0, ncol, nrow: band.rows };
             let mut buffer = [0u16; MAX_TILE_SHADOWS];
@@ -1433,7 +1429,7 @@ impl ShotContext<'_> {
             let xi = tile_xi(&tile, &ss);
             let far = !matches!(view, View::Blocked) && self.far_tile(sm, &tile, &ss, rec.levels);
             let nodes = match &polygons[0] {
-                Some(poly) if far && rec.unclipped => {
+                Some(poly) if far && poly.is_whole_quad() => {
                     self.tile_nodes(sm, info, &tile, &ss, poly, &rec.point).map(|f| (f, xi))
                 }
                 _ => None,
@@ -1444,7 +1440,7 @@ impl ShotContext<'_> {
             let split = if far || matches!(view, View::Blocked) {
                 None
             } else {
-                self.split_blocks(sm, info, &tile, &ss, polygons, rec, &mut tile_blocks)
+                self.split_blocks(sm, info, &tile, &ss, polygons, rec, tile_blocks)
             };
             let (t_lo, t_hi) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow.max(2) - 1));
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
@@ -1630,7 +1626,7 @@ impl ShotContext<'_> {
         rec: &Receiving,
         out: &mut TileBlocks,
     ) -> Option<(usize, usize)> {
-        if !rec.unclipped || tile.ncol < 3 || tile.nrow < 3 || rec.levels < 2 {
+        if tile.ncol < 3 || tile.nrow < 3 || rec.levels < 2 {
             return None;
         }
         let shooter = self.shooter;
@@ -1655,13 +1651,16 @@ impl ShotContext<'_> {
             let distance = box_distance(&tile_box, &block.bounds);
             let children = usize::from(block.child_count);
             let whole = NEAR * block.size <= distance;
-            if !whole && children > 0 && usize::from(block.level) + 1 < rec.levels {
+            // (A block none of whose children can be far enough to interpolate is left to
+            // the rows: the rows far from it need none of them.)
+            let hopeful = distance + 1.5 * block.size >= FAR_TILE * diagonal;
+            if !whole && children > 0 && usize::from(block.level) + 1 < rec.levels && hopeful {
                 stack[top..top + children].copy_from_slice(&block.children[..children]);
                 top += children;
                 continue;
             }
             let Some(poly) = &polygons[b] else { continue };
-            if whole && distance >= FAR_TILE * diagonal {
+            if whole && distance >= FAR_TILE * diagonal && poly.is_whole_quad() {
                 let point = PointShooter {
                     center: info.frame.local(block.center),
                     normal: rec.shooter_normal,
@@ -1935,14 +1934,14 @@ impl ShotContext<'_> {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-fn band_avx512(ctx: &ShotContext, band: &Band, out: BandSlices) {
-    ctx.band_impl(band, out);
+fn band_avx512(ctx: &ShotContext, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
+    ctx.band_impl(band, out, scratch);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn band_avx2(ctx: &ShotContext, band: &Band, out: BandSlices) {
-    ctx.band_impl(band, out);
+fn band_avx2(ctx: &ShotContext, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
+    ctx.band_impl(band, out, scratch);
 }
 
 /// The eight nodes (xi, eta) of the quadratic serendipity square: corners, then edge
@@ -1961,9 +1960,16 @@ struct InterpolatedBlock {
 
 /// A tile's blocks when it is near the shooter: `interpolated[..n]` far from the whole
 /// tile, and `refined[..m]` the ones each row refines as its own distance asks.
+/// (Scratch space, made once per run of bands, not per band.)
 struct TileBlocks {
     interpolated: [InterpolatedBlock; MAX_TILE_BLOCKS],
     refined: [u16; MAX_TILE_BLOCKS],
+}
+
+impl TileBlocks {
+    fn new() -> TileBlocks {
+        TileBlocks { interpolated: [InterpolatedBlock::default(); MAX_TILE_BLOCKS], refined: [0; MAX_TILE_BLOCKS] }
+    }
 }
 
 /// A shooting polygon as a point: its centre and normal in a receiving plane's frame, and
@@ -2002,6 +2008,17 @@ fn serendipity(f: &[f64; LANES], xi: f64, eta: f64) -> f64 {
         + f[2] * xp * yp * (xi + eta - 1.0)
         + f[3] * xm * yp * (-xi + eta - 1.0))
         + 0.5 * (f[4] * xx * ym + f[5] * xp * yy + f[6] * xx * yp + f[7] * xm * yy)
+}
+
+/// The next tile's (or band's) width along a run of `left` receivers, at most `most`:
+/// where a full one would leave fewer than 3, the last two share what is left, so no
+/// tile is too narrow to interpolate (`far_tile`, `split_blocks`).
+fn tile_span(left: u32, most: u32) -> u32 {
+    if left > most && left < most + 3 {
+        left.div_ceil(2)
+    } else {
+        left.min(most)
+    }
 }
 
 /// Each lane's coordinate xi in [-1, 1] across a tile (of at least two columns).
