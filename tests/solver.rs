@@ -781,3 +781,31 @@ fn every_element_near_a_shooter_with_elements_gets_its_closed_form_point_form_fa
         assert!(worst.0 <= 5e-4, "shadows {shadows}: worst relative error {:.2e} at element {}", worst.0, worst.1);
     }
 }
+
+#[test]
+fn with_elements_coarse_shots_keep_the_closed_box_at_e_over_one_minus_rho() {
+    // 6 x 36 patches of 6 x 2 elements: enough patches and elements for coarse shots
+    // (received at patch halves, their light kept pending for the elements until their
+    // patch shoots) once the unshot power is small. Overshooting leaves elements of both
+    // signs, so pending light changes signs too. The box must still end at E / (1 - rho):
+    // on average within the threshold (no light lost or counted twice in the pending
+    // bookkeeping), everywhere within 1% (receiving the last 2% at patch halves costs
+    // 0.8% near the box's edges).
+    let threshold = 1e-3;
+    let src = closed_box("reflect 0.5 0.5 0.5 emission 1 1 1", 6, threshold)
+        .replace("subdivide 6 6", "subdivide 6 6 elements 6 2");
+    let mut scene = scene(&src);
+    scene.solve.relaxation = 1.2;
+    let mesh = Mesh::new(&scene);
+    assert!(mesh.patch_count() >= 200 && mesh.element_count() >= 8 * mesh.patch_count());
+    let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+    assert_eq!(solution.stats.stop, Stop::Converged);
+    let mut worst: f64 = 0.0;
+    for b in solution.radiosity.iter().chain(&solution.receiver_radiosity) {
+        worst = worst.max((b.x - 2.0).abs() / 2.0);
+    }
+    // Equal patches: the mean is the energy balance.
+    let mean = solution.radiosity.iter().map(|b| b.x).sum::<f64>() / solution.radiosity.len() as f64;
+    assert!((mean - 2.0).abs() <= 2.0 * threshold, "mean {mean}");
+    assert!(worst <= 0.01, "worst relative error {worst}");
+}
