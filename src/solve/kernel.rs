@@ -247,8 +247,19 @@ pub enum Kernel {
 }
 
 impl Kernel {
-    /// The widest variant this CPU supports.
+    /// The widest variant this CPU supports, or a narrower one named by the environment
+    /// variable `GNRAD_KERNEL` (`portable`, `avx2`), to measure or check the others on
+    /// one machine (like `RAYON_NUM_THREADS`, read by the process, not the scene).
     pub fn detect() -> Kernel {
+        let wanted = std::env::var("GNRAD_KERNEL").unwrap_or_default();
+        if wanted == "portable" {
+            return Kernel::Portable;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if wanted == "avx2" && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Kernel::Avx2;
+        }
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("fma") {
