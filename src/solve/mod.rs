@@ -1522,12 +1522,14 @@ impl ShotContext<'_> {
                         let mut top = 0;
                         if let Some((interpolated, refined)) = split {
                             let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
+                            let basis = serendipity_basis(&xi, eta);
                             for ib in &tile_blocks.interpolated[..interpolated] {
                                 let block = &shooter.blocks[usize::from(ib.block)];
                                 let point = point_form_factor(&ib.point, &x, &y);
                                 let vs = &vr[stratum_of(block)];
+                                let ratio = interpolate(&basis, &ib.nodes);
                                 for l in 0..LANES {
-                                    let fv = serendipity(&ib.nodes, xi[l], eta) * point[l] * vs[l];
+                                    let fv = ratio[l] * point[l] * vs[l];
                                     delta[0][l] += block.power.x * fv;
                                     delta[1][l] += block.power.y * fv;
                                     delta[2][l] += block.power.z * fv;
@@ -2008,6 +2010,39 @@ fn serendipity(f: &[f64; LANES], xi: f64, eta: f64) -> f64 {
         + f[2] * xp * yp * (xi + eta - 1.0)
         + f[3] * xm * yp * (-xi + eta - 1.0))
         + 0.5 * (f[4] * xx * ym + f[5] * xp * yy + f[6] * xx * yp + f[7] * xm * yy)
+}
+
+/// The serendipity basis (the weight of each node, as in `serendipity`) for a row of
+/// lanes at `xi[l]`, `eta`: computed once a row, it serves every polygon interpolated
+/// there.
+#[inline(always)]
+fn serendipity_basis(xi: &[f64; LANES], eta: f64) -> [[f64; LANES]; 8] {
+    let mut basis = [[0.0; LANES]; 8];
+    let (ym, yp, yy) = (1.0 - eta, 1.0 + eta, 1.0 - eta * eta);
+    for (l, &xi) in xi.iter().enumerate() {
+        let (xm, xp, xx) = (1.0 - xi, 1.0 + xi, 1.0 - xi * xi);
+        basis[0][l] = 0.25 * xm * ym * (-xi - eta - 1.0);
+        basis[1][l] = 0.25 * xp * ym * (xi - eta - 1.0);
+        basis[2][l] = 0.25 * xp * yp * (xi + eta - 1.0);
+        basis[3][l] = 0.25 * xm * yp * (-xi + eta - 1.0);
+        basis[4][l] = 0.5 * xx * ym;
+        basis[5][l] = 0.5 * xp * yy;
+        basis[6][l] = 0.5 * xx * yp;
+        basis[7][l] = 0.5 * xm * yy;
+    }
+    basis
+}
+
+/// The interpolant of node values `f` in each lane of a row, from its `basis`.
+#[inline(always)]
+fn interpolate(basis: &[[f64; LANES]; 8], f: &[f64; LANES]) -> [f64; LANES] {
+    let mut out = [0.0; LANES];
+    for (b, &f) in basis.iter().zip(f) {
+        for l in 0..LANES {
+            out[l] += b[l] * f;
+        }
+    }
+    out
 }
 
 /// The next tile's (or band's) width along a run of `left` receivers, at most `most`:
