@@ -232,6 +232,9 @@ struct SurfaceInfo {
     bounds: Aabb,
 }
 
+/// `Receiving::polygon_of` for a block without a polygon.
+const NO_POLYGON: u16 = u16::MAX;
+
 /// One receiving surface's part of a shot.
 #[derive(Clone, Debug, Default)]
 struct Receiving {
@@ -239,10 +242,12 @@ struct Receiving {
     active: bool,
     /// Levels of the shooter's hierarchy prepared for it (1: the whole patch only).
     levels: usize,
-    /// The shooter's blocks as polygons in its frame: for each prepared level, one per
-    /// block (`None` where a block is wholly behind the surface's plane), in the
-    /// shooter's block order. (Kept from shot to shot: no allocation once grown.)
-    polygons: Vec<Option<Polygon>>,
+    /// The shooter's blocks as polygons in its frame, and per block of the prepared
+    /// levels where its polygon is (`NO_POLYGON`: wholly behind the surface's plane, or
+    /// never refined to for this surface: its parent is at least `NEAR` times its size
+    /// away from the whole surface). (Kept from shot to shot: no allocation once grown.)
+    polygons: Vec<Polygon>,
+    polygon_of: Vec<u16>,
     /// The surfaces that may block its rays, and their shadows on its plane.
     candidates: Vec<u32>,
     shadows: Vec<Shadow>,
@@ -258,6 +263,14 @@ struct Receiving {
     /// The shooter as a point in the surface's frame, for the point-to-point form factor
     /// far tiles interpolate against.
     point: PointShooter,
+}
+
+impl Receiving {
+    /// Block `b`'s polygon, if it has one for this surface.
+    #[inline(always)]
+    fn polygon(&self, b: usize) -> Option<&Polygon> {
+        self.polygons.get(usize::from(*self.polygon_of.get(b)?))
+    }
 }
 
 /// A block of the shooting patch's elements, shooting as one polygon.
@@ -317,10 +330,6 @@ impl Shooter {
     /// level if none is), among the first `levels`.
     fn level_for(&self, distance: f64, levels: usize) -> usize {
         (0..levels).find(|&l| NEAR * self.level_size[l] <= distance).unwrap_or(levels - 1)
-    }
-
-    fn level(&self, l: usize) -> &[Block] {
-        &self.blocks[self.level_start[l]..self.level_start[l + 1]]
     }
 }
 
@@ -1294,6 +1303,7 @@ impl ReceivingContext<'_> {
         rec.active = false;
         rec.trace = false;
         rec.polygons.clear();
+        rec.polygon_of.clear();
         rec.candidates.clear();
         rec.shadows.clear();
         let facing = r != self.shooter_surface
@@ -1305,11 +1315,27 @@ impl ReceivingContext<'_> {
             return;
         }
         let Some(whole) = Polygon::new(&info.frame, corners, normal, self.scale) else { return };
-        rec.polygons.push(Some(whole));
+        rec.polygons.push(whole);
         rec.levels = shot.level_for(box_distance(&info.bounds, &shot.bounds), shot.levels) + 1;
-        for l in 1..rec.levels {
-            for block in shot.level(l) {
-                rec.polygons.push(Polygon::new(&info.frame, &block.corners, normal, self.scale));
+        // Only the blocks some row of this surface can refine to: the children of the
+        // whole patch and of the blocks near the surface for their size (parents come
+        // before their children).
+        let prepared = shot.level_start[rec.levels];
+        rec.polygon_of.clear();
+        rec.polygon_of.resize(prepared, NO_POLYGON);
+        rec.polygon_of[0] = 0;
+        for b in 0..shot.level_start[rec.levels - 1] {
+            let block = &shot.blocks[b];
+            let near = b == 0 || NEAR * block.size > box_distance(&info.bounds, &block.bounds);
+            if rec.polygon_of[b] == NO_POLYGON || !near {
+                continue;
+            }
+            for &c in &block.children[..usize::from(block.child_count)] {
+                if let Some(poly) = Polygon::new(&info.frame, &shot.blocks[usize::from(c)].corners, normal, self.scale)
+                {
+                    rec.polygon_of[usize::from(c)] = rec.polygons.len() as u16;
+                    rec.polygons.push(poly);
+                }
             }
         }
         rec.active = true;
@@ -1381,7 +1407,6 @@ impl ShotContext<'_> {
         let BandSlices { r: out_r, g: out_g, b: out_b, dr, dg, db } = out;
         let sm = &self.receivers[s];
         let info = &self.surfaces[s];
-        let polygons = &rec.polygons[..];
         let shooter = self.shooter;
         let (cols, _) = sm.receiver_grid();
         let cols_us = cols as usize;
@@ -1428,7 +1453,7 @@ impl ShotContext<'_> {
             // kernel's work.
             let xi = tile_xi(&tile, &ss);
             let far = !matches!(view, View::Blocked) && self.far_tile(sm, &tile, &ss, rec.levels);
-            let nodes = match &polygons[0] {
+            let nodes = match rec.polygon(0) {
                 Some(poly) if far && poly.is_whole_quad() => {
                     self.tile_nodes(sm, info, &tile, &ss, poly, &rec.point).map(|f| (f, xi))
                 }
@@ -1440,7 +1465,7 @@ impl ShotContext<'_> {
             let split = if far || matches!(view, View::Blocked) {
                 None
             } else {
-                self.split_blocks(sm, info, &tile, &ss, polygons, rec, tile_blocks)
+                self.split_blocks(sm, info, &tile, &ss, rec, tile_blocks)
             };
             let (t_lo, t_hi) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow.max(2) - 1));
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
@@ -1467,7 +1492,7 @@ impl ShotContext<'_> {
                             for l in 0..LANES {
                                 f[l] = serendipity(f8, xi[l], eta) * point[l];
                             }
-                        } else if let Some(poly) = &polygons[0] {
+                        } else if let Some(poly) = rec.polygon(0) {
                             self.kernel.row(poly, &x, &y, &mut f);
                         }
                         let power = shooter.blocks[0].power;
@@ -1556,7 +1581,7 @@ impl ShotContext<'_> {
                                 top += children;
                                 continue;
                             }
-                            let Some(poly) = &polygons[b] else { continue };
+                            let Some(poly) = rec.polygon(b) else { continue };
                             self.kernel.row(poly, &x, &y, &mut f);
                             let vs = &vr[stratum_of(block)];
                             for l in 0..LANES {
@@ -1624,7 +1649,6 @@ impl ShotContext<'_> {
         info: &SurfaceInfo,
         tile: &Tile,
         ss: &[f64; LANES],
-        polygons: &[Option<Polygon>],
         rec: &Receiving,
         out: &mut TileBlocks,
     ) -> Option<(usize, usize)> {
@@ -1661,7 +1685,7 @@ impl ShotContext<'_> {
                 top += children;
                 continue;
             }
-            let Some(poly) = &polygons[b] else { continue };
+            let Some(poly) = rec.polygon(b) else { continue };
             if whole && distance >= FAR_TILE * diagonal && poly.is_whole_quad() {
                 let point = PointShooter {
                     center: info.frame.local(block.center),
