@@ -122,9 +122,7 @@ impl Polygon {
         (p.front_x, p.front_y, p.front_c) = (n.x, n.y, n.dot(local[0]));
         Some(p)
     }
-}
 
-impl Polygon {
     /// Whether it is the shooter's quadrilateral itself, above the plane (unclipped, or
     /// touching the plane along an edge or at a corner, clipped only by the margin).
     pub fn is_whole_quad(&self) -> bool {

@@ -1539,9 +1539,10 @@ impl ShotContext<'_> {
                             delta[2][l] = power.z * fv;
                         }
                     } else {
-                        // Depth first from the whole patch (too near, or level would be
-                        // 0): a block at least NEAR times its size from the row shoots
-                        // whole, a nearer one as its children (if prepared for this surface).
+                        // The tile's interpolated blocks, then depth first from its other
+                        // blocks (or the whole patch's children): a block at least NEAR
+                        // times its size from the row shoots whole, a nearer one as its
+                        // children (prepared for this surface: it is nearer still to it).
                         let stratum_of = |block: &Block| if sm.has_elements { usize::from(block.stratum) } else { 0 };
                         let mut stack = [0u16; 4 * MAX_LEVEL + MAX_TILE_BLOCKS];
                         let mut top = 0;
