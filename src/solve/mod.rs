@@ -184,10 +184,11 @@ const MAX_LEVEL: usize = 4;
 /// within it), so a row next to one edge of a large shooter sees fine blocks there and
 /// coarse ones across the rest.
 const NEAR: f64 = 3.0;
-/// A tile at least this many times its diagonal from the shooter (which must be wholly
-/// in front of its plane) has its form factors interpolated from eight exact ones: their
-/// ratios to the point-to-point form factor, by `serendipity` (within 0.03% of the
-/// closed form in `tests/solver.rs`).
+/// A tile at least this many times its diagonal from the shooter, or from a block of it,
+/// (whose polygon the tile's plane does not clip) has its form factors to it
+/// interpolated from eight exact ones: their ratios to the point-to-point form factor,
+/// by `serendipity` (every element within 0.05% of the closed forms in
+/// `tests/solver.rs`).
 const FAR_TILE: f64 = 1.1;
 /// Blocks a tile sorts at most into interpolated ones and ones its rows refine; with
 /// more, its rows refine from the whole patch.
@@ -700,9 +701,8 @@ impl<'m> Solver<'m> {
                     });
                     size = size.max(block_size);
                     // Its parent: the block of the level above holding its first element
-                    // (the levels nest: level l's cuts are among level l + 1's).
-                    // A block of one element has no children: the next level holds the
-                    // same block again.
+                    // (the levels nest: level l's cuts are among level l + 1's); unless
+                    // that is a single element, which the next level only repeats.
                     if level > 0 {
                         let (above_s, above_t) = ((1u32 << (level - 1)).min(m), (1u32 << (level - 1)).min(n));
                         let (pa, pb) = (part_of(i0, m, above_s), part_of(j0, n, above_t));
@@ -1320,9 +1320,7 @@ impl ReceivingContext<'_> {
         // Only the blocks some row of this surface can refine to: the children of the
         // whole patch and of the blocks near the surface for their size (parents come
         // before their children).
-        let prepared = shot.level_start[rec.levels];
-        rec.polygon_of.clear();
-        rec.polygon_of.resize(prepared, NO_POLYGON);
+        rec.polygon_of.resize(shot.level_start[rec.levels], NO_POLYGON);
         rec.polygon_of[0] = 0;
         for b in 0..shot.level_start[rec.levels - 1] {
             let block = &shot.blocks[b];
