@@ -151,6 +151,10 @@ export class JobView {
   /** A newer copy of this view's job (from the queue, the stream or a poll). */
   update(job) {
     if (!this.job || !job || job.id !== this.job.id) return;
+    // A job never leaves a terminal state: a copy that is not terminal is older than the
+    // view's (the cancel request's reply, sent while the job still ran, can arrive after
+    // the stream's end).
+    if (TERMINAL.has(this.job.status) && !TERMINAL.has(job.status)) return;
     const was = this.job.status;
     // The stream's progress may be newer than a list poll's copy: keep the newest.
     if (job.progress.shots < this.job.progress.shots && job.status === this.job.status) {
