@@ -187,7 +187,7 @@ const NEAR: f64 = 3.0;
 /// A tile at least this many times its diagonal from the shooter, or from a block of it,
 /// (whose polygon the tile's plane does not clip) has its form factors to it
 /// interpolated from eight exact ones: their ratios to the point-to-point form factor,
-/// by `serendipity` (every element within 0.05% of the closed forms in
+/// by `serendipity_basis` (every element within 0.05% of the closed forms in
 /// `tests/solver.rs`).
 const FAR_TILE: f64 = 1.1;
 /// Blocks a tile sorts at most into interpolated ones and ones its rows refine; with
@@ -1452,9 +1452,7 @@ impl ShotContext<'_> {
             let xi = tile_xi(&tile, &ss);
             let far = !matches!(view, View::Blocked) && self.far_tile(sm, &tile, &ss, rec.levels);
             let nodes = match rec.polygon(0) {
-                Some(poly) if far && poly.is_whole_quad() => {
-                    self.tile_nodes(sm, info, &tile, &ss, poly, &rec.point).map(|f| (f, xi))
-                }
+                Some(poly) if far && poly.is_whole_quad() => self.tile_nodes(sm, info, &tile, &ss, poly, &rec.point),
                 _ => None,
             };
             let far = nodes.is_some();
@@ -1483,12 +1481,12 @@ impl ShotContext<'_> {
                         if far { 0 } else { shooter.level_for(box_distance(&row_box, &shooter.bounds), rec.levels) };
                     let mut f = [0.0; LANES];
                     if level == 0 {
-                        if let Some((f8, xi)) = &nodes {
-                            let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
-                            let eta = 2.0 * (t - t0) / (t1 - t0) - 1.0;
+                        if let Some(f8) = &nodes {
+                            let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
+                            let ratio = interpolate(&serendipity_basis(&xi, eta), f8);
                             let point = point_form_factor(&rec.point, &x, &y);
                             for l in 0..LANES {
-                                f[l] = serendipity(f8, xi[l], eta) * point[l];
+                                f[l] = ratio[l] * point[l];
                             }
                         } else if let Some(poly) = rec.polygon(0) {
                             self.kernel.row(poly, &x, &y, &mut f);
@@ -2022,22 +2020,9 @@ fn point_form_factor(point: &PointShooter, x: &[f64; LANES], y: &[f64; LANES]) -
     out
 }
 
-/// The quadratic serendipity interpolant of the node values `f` at (xi, eta): exact for
-/// every quadratic, and for x^2 y and x y^2.
-#[inline(always)]
-fn serendipity(f: &[f64; LANES], xi: f64, eta: f64) -> f64 {
-    let (xm, xp, ym, yp) = (1.0 - xi, 1.0 + xi, 1.0 - eta, 1.0 + eta);
-    let (xx, yy) = (1.0 - xi * xi, 1.0 - eta * eta);
-    0.25 * (f[0] * xm * ym * (-xi - eta - 1.0)
-        + f[1] * xp * ym * (xi - eta - 1.0)
-        + f[2] * xp * yp * (xi + eta - 1.0)
-        + f[3] * xm * yp * (-xi + eta - 1.0))
-        + 0.5 * (f[4] * xx * ym + f[5] * xp * yy + f[6] * xx * yp + f[7] * xm * yy)
-}
-
-/// The serendipity basis (the weight of each node, as in `serendipity`) for a row of
-/// lanes at `xi[l]`, `eta`: computed once a row, it serves every polygon interpolated
-/// there.
+/// The quadratic serendipity basis (the weight of each node of `SERENDIPITY`; exact for
+/// every quadratic, and for x^2 y and x y^2) for a row of lanes at `xi[l]`, `eta`:
+/// computed once a row, it serves every polygon interpolated there.
 #[inline(always)]
 fn serendipity_basis(xi: &[f64; LANES], eta: f64) -> [[f64; LANES]; 8] {
     let mut basis = [[0.0; LANES]; 8];
