@@ -511,6 +511,12 @@ fn recompute_reference() {
 }
 
 fn main() {
+    // As the service's workers and the command line solve: on a thread of the pool the
+    // solve's parallel steps use (from outside it every hand-off is a cold one).
+    rayon::ThreadPoolBuilder::new().build().expect("a thread pool").install(bench);
+}
+
+fn bench() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let runs =
         args.iter().position(|a| a == "--runs").and_then(|i| args.get(i + 1)).and_then(|n| n.parse().ok()).unwrap_or(3);

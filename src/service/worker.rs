@@ -27,8 +27,20 @@ pub fn spawn(count: usize, jobs: Arc<Jobs>) -> Vec<JoinHandle<()>> {
             std::thread::Builder::new()
                 .name(format!("gnrad-worker-{k}"))
                 .spawn(move || {
+                    // The worker's own solve threads: a solve run inside its pool hands
+                    // work between threads it already runs on (from outside, each
+                    // parallel step of a shot is a cold hand-off: 5-10% slower), and
+                    // no other job's work can stall it.
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .thread_name(move |t| format!("gnrad-worker-{k}-solve-{t}"))
+                        .build()
+                        .map_err(|e| tracing::warn!("worker {k} solves on the shared pool: {e}"))
+                        .ok();
                     while let Some(claim) = jobs.claim() {
-                        run(&jobs, claim);
+                        match &pool {
+                            Some(pool) => pool.install(|| run(&jobs, claim)),
+                            None => run(&jobs, claim),
+                        }
                     }
                 })
                 .map_err(|e| tracing::error!("cannot start worker {k}: {e}"))

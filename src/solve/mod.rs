@@ -171,8 +171,9 @@ impl SolveConfig {
 
 /// Receiver rows per parallel work item.
 const BAND_ROWS: u32 = 8;
-/// Below this many receivers a range of bands is not split between threads.
-const BAND_GRAIN: usize = 4096;
+/// Below this many receivers a range of bands is not split between threads (the 2k room
+/// measured: 4096, serial, 0.075 s; 1024, 0.060 s; 400, 0.057 s; 200, no better).
+const BAND_GRAIN: usize = 400;
 /// Patches per chunk of the gathering step (fixed, so reductions do not depend on
 /// threads).
 const PATCH_CHUNK: usize = 128;
@@ -764,6 +765,9 @@ impl<'m> Solver<'m> {
     }
 
     /// Runs to a stop (threshold, maximum shots or cancellation), reporting to `observer`.
+    /// Each shot's steps run in parallel on the current rayon pool: call it on a thread of
+    /// that pool (`ThreadPool::install`), as the service and the command line do; from
+    /// another thread every step is a cold hand-off to the pool (5-10% slower).
     pub fn run(mut self, config: &SolveConfig, observer: &mut dyn Observer, cancel: &Cancel) -> Solution {
         let start = Instant::now();
         let settings = &config.settings;
