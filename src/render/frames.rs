@@ -10,9 +10,10 @@
 //! cast per sample. [`FrameObserver`] renders them on the solving thread;
 //! [`with_frame_thread`] renders them, and hands them to their sink (which encodes and
 //! stores or writes them), on a thread of its own, so the solve only copies the displayed
-//! radiosity every N shots. Its queue is bounded ([`FRAME_QUEUE`]): when it is full the
-//! solve waits ([`Backlog::Wait`]), or frames are skipped so that they take at most
-//! [`FRAME_SHARE`] of the solve's time ([`Backlog::Skip`]).
+//! radiosity every N shots. While the solve runs, frames take at most [`FRAME_SHARE`] of
+//! its time; the others wait, to come after it ([`Backlog::Wait`]: every frame; the solve
+//! waits only with [`WAIT_QUEUE`] waiting), or are skipped ([`Backlog::Skip`]: the newest
+//! of them replaces the last of [`FRAME_QUEUE`] waiting).
 
 use std::borrow::Cow;
 use std::collections::VecDeque;
@@ -141,15 +142,26 @@ impl<F: FnMut(u64, Image)> Observer for FrameObserver<'_, F> {
 /// [`Backlog::Skip`] the first two frames are kept whenever the frame thread starts.
 pub const FRAME_QUEUE: usize = 3;
 
-/// With [`Backlog::Skip`], the share of the solve's time that rendering and sinking
-/// frames may take (on the frame thread, which competes with the solve for cores).
+/// With [`Backlog::Wait`], frames waiting at most (fewer if they hold more than
+/// [`WAIT_QUEUE_BYTES`], but at least [`FRAME_QUEUE`]): beyond it the solve waits for
+/// the frame thread, which then renders frames whatever their share.
+pub const WAIT_QUEUE: usize = 32;
+
+/// With [`Backlog::Wait`], the most bytes of displayed radiosity waiting (32 frames of
+/// 100k receivers hold 77 MB).
+pub const WAIT_QUEUE_BYTES: usize = 128 << 20;
+
+/// The share of the solve's time that rendering and sinking frames may take while it
+/// runs (on the frame thread, which competes with the solve for cores and caches: on two
+/// cores, a frame thread free to render every frame slowed a 30k solve by 14%).
 pub const FRAME_SHARE: f64 = 0.02;
 
 /// What a frame thread does when frames come faster than it renders them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Backlog {
-    /// Every frame is rendered: with [`FRAME_QUEUE`] frames waiting, the solve waits for
-    /// the frame thread (`gnrad render` by default).
+    /// Every frame is rendered: as many as [`FRAME_SHARE`] allows while the solve runs,
+    /// the rest once it ends; with [`WAIT_QUEUE`] frames waiting the solve waits for the
+    /// frame thread (`gnrad render` by default).
     Wait,
     /// The solve never waits, and frames take at most [`FRAME_SHARE`] of its time: the
     /// frame thread starts a frame only while its frames so far have taken no more, and
@@ -166,8 +178,22 @@ enum Pending {
     Image(u64, Image),
 }
 
+impl Pending {
+    /// The bytes it holds.
+    fn bytes(&self) -> usize {
+        match self {
+            Pending::Radiosity(_, radiosity) => std::mem::size_of_val(radiosity.as_slice()),
+            Pending::Image(_, image) => std::mem::size_of_val(image.pixels.as_slice()),
+        }
+    }
+}
+
 struct QueueState {
     pending: VecDeque<Pending>,
+    /// The bytes `pending` holds (its bound with [`Backlog::Wait`]).
+    bytes: usize,
+    /// The solve is waiting for room in `pending` ([`Backlog::Wait`]).
+    solver_waiting: bool,
     /// No more frames will come.
     closed: bool,
     /// The frame thread has stopped (it panicked): frames are dropped.
@@ -189,6 +215,8 @@ impl Queue {
     fn new(backlog: Backlog) -> Queue {
         let state = QueueState {
             pending: VecDeque::new(),
+            bytes: 0,
+            solver_waiting: false,
             closed: false,
             gone: false,
             started: Instant::now(),
@@ -202,15 +230,17 @@ impl Queue {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// When the next frame may start (`Skip`: once the frames' time is within the share).
+    /// When the next frame may start: once the frames' time is within the share; at once
+    /// when the solve has ended or waits for room.
     fn not_before(&self, state: &QueueState) -> Option<Instant> {
-        (self.backlog == Backlog::Skip).then(|| state.started + state.busy.div_f64(FRAME_SHARE))
+        (!state.closed && !state.solver_waiting).then(|| state.started + state.busy.div_f64(FRAME_SHARE))
     }
 
-    /// Whether a frame may start now (for frames ray cast on the solving thread).
+    /// Whether a frame ray cast on the solving thread is to be made now: every one with
+    /// [`Backlog::Wait`], else once it is within the share.
     fn due(&self) -> bool {
         let state = self.lock();
-        self.not_before(&state).is_none_or(|t| Instant::now() >= t)
+        self.backlog == Backlog::Wait || self.not_before(&state).is_none_or(|t| Instant::now() >= t)
     }
 
     /// Counts `spent` into the frames' time.
@@ -218,23 +248,40 @@ impl Queue {
         self.lock().busy += spent;
     }
 
+    /// Whether one more frame of `bytes` may wait.
+    fn has_room(&self, state: &QueueState, bytes: usize) -> bool {
+        let waiting = state.pending.len();
+        match self.backlog {
+            Backlog::Skip => waiting < FRAME_QUEUE,
+            Backlog::Wait => waiting < FRAME_QUEUE || (waiting < WAIT_QUEUE && state.bytes + bytes <= WAIT_QUEUE_BYTES),
+        }
+    }
+
     fn push(&self, item: Pending) {
+        let bytes = item.bytes();
         let mut state = self.lock();
         loop {
             if state.gone {
                 return;
             }
-            if state.pending.len() < FRAME_QUEUE {
+            if self.has_room(&state, bytes) {
                 state.pending.push_back(item);
+                state.bytes += bytes;
                 self.to_renderer.notify_one();
                 return;
             }
             match (self.backlog, state.pending.back_mut()) {
                 (Backlog::Skip, Some(last)) => {
-                    *last = item;
+                    let replaced = std::mem::replace(last, item).bytes();
+                    state.bytes = state.bytes - replaced + bytes;
                     return;
                 }
-                _ => state = self.to_solver.wait(state).unwrap_or_else(|e| e.into_inner()),
+                _ => {
+                    state.solver_waiting = true;
+                    self.to_renderer.notify_one();
+                    state = self.to_solver.wait(state).unwrap_or_else(|e| e.into_inner());
+                    state.solver_waiting = false;
+                }
             }
         }
     }
@@ -244,15 +291,13 @@ impl Queue {
     fn pop(&self) -> Option<Pending> {
         let mut state = self.lock();
         loop {
-            let wait = match self.not_before(&state) {
-                Some(t) if !state.closed => t.checked_duration_since(Instant::now()),
-                _ => None,
-            };
+            let wait = self.not_before(&state).and_then(|t| t.checked_duration_since(Instant::now()));
             if let Some(wait) = wait {
                 state = self.to_renderer.wait_timeout(state, wait).unwrap_or_else(|e| e.into_inner()).0;
                 continue;
             }
             if let Some(item) = state.pending.pop_front() {
+                state.bytes -= item.bytes();
                 self.to_solver.notify_one();
                 return Some(item);
             }
@@ -272,6 +317,7 @@ impl Queue {
         let mut state = self.lock();
         state.gone = true;
         state.pending.clear();
+        state.bytes = 0;
         self.to_solver.notify_all();
     }
 }
@@ -481,6 +527,33 @@ mod tests {
         for (shot, image) in &got {
             assert_eq!(image, &every[*shot as usize - 1].1, "frame {shot}");
         }
+    }
+
+    #[test]
+    fn every_frame_comes_yet_the_solve_never_waits_for_fewer_than_wait_queue_frames() {
+        // The sink holds the frames until the solve has returned (or for 5 s): the
+        // solve's 20 frames must all wait in the queue, not the solve for the sink.
+        let scene = room(1, 20);
+        const { assert!(20 < WAIT_QUEUE) };
+        let mesh = Mesh::new(&scene);
+        let renderer = Renderer::new(&scene, &mesh);
+        let frames = Frames::new(&renderer, None);
+        let solved = std::sync::atomic::AtomicBool::new(false);
+        let mut after = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let sink = |shots: u64, _: Image| {
+            while !solved.load(std::sync::atomic::Ordering::Acquire) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            after.push((shots, solved.load(std::sync::atomic::Ordering::Acquire)));
+        };
+        let solution = with_frame_thread(&frames, Backlog::Wait, &Cancel::new(), sink, |feed| {
+            let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), feed, &Cancel::new());
+            solved.store(true, std::sync::atomic::Ordering::Release);
+            solution
+        });
+        assert_eq!(solution.stats.shots, 20);
+        assert_eq!(after, (1..=20).map(|s| (s, true)).collect::<Vec<_>>());
     }
 
     #[test]
