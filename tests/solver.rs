@@ -809,3 +809,54 @@ fn with_elements_coarse_shots_keep_the_closed_box_at_e_over_one_minus_rho() {
     assert!((mean - 2.0).abs() <= 2.0 * threshold, "mean {mean}");
     assert!(worst <= 0.01, "worst relative error {worst}");
 }
+
+/// The Graphics Gems room of the benchmarks (`benches/scenes/gems-room-2k-e4.gn`: two
+/// blocks on the floor, 104 patches with elements) closed by a front wall, every surface
+/// of reflectance 0.5, the ceiling emitting instead of the hanging lamp (whose unlit back
+/// would absorb what reaches it), solved to threshold 1e-4.
+fn closed_gems_room(elements: bool) -> Scene {
+    let src = std::fs::read_to_string("benches/scenes/gems-room-2k-e4.gn").expect("run from the crate root");
+    let mut closed = String::new();
+    for line in src.lines().filter(|l| !l.starts_with("gn_model light")) {
+        let mut line = line.to_string();
+        if line.starts_with("gn_material") {
+            let (head, _) = line.split_once(" reflect").expect("a reflectance");
+            line = format!("{head} reflect 0.5 0.5 0.5");
+        }
+        if line.starts_with("gn_model ceiling") {
+            line = line.replace("material grey", "material ceiling");
+        }
+        if !elements {
+            for k in ["4 4", "5 5", "5 4", "4 5"] {
+                line = line.replace(&format!(" elements {k}"), "");
+            }
+        }
+        closed += &line.replace("threshold 0.001", "threshold 0.0001");
+        closed += "\n";
+    }
+    closed += "gn_material ceiling radiosity reflect 0.5 0.5 0.5 emission 20 20 20\n\
+               gn_model front recsurface {{0 0 215} {0 221 215} {216 0 215}} subdivide 4 4 elements 4 4 material grey\n";
+    if !elements {
+        closed = closed.replace("subdivide 4 4 elements 4 4 material grey", "subdivide 4 4 material grey");
+    }
+    scene(&closed)
+}
+
+#[test]
+fn a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho() {
+    // All the light lands on some surface, so sum(A B) = emitted power / (1 - rho),
+    // shadows or none: the blocks' shadows must lose no light. With elements each
+    // receiver sees the blocks of the shooter near it, within 0.05% (measured the
+    // unshot rest included: 0.01%); without, receivers next to a large shooter's edge see it
+    // from their centres only and miss some of its light (measured 0.6%).
+    for (elements, tolerance) in [(true, 5e-4), (false, 0.01)] {
+        let scene = closed_gems_room(elements);
+        let mesh = Mesh::new(&scene);
+        let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+        assert_eq!(solution.stats.stop, Stop::Converged);
+        let total: f64 = (0..mesh.patch_count()).map(|p| solution.radiosity[p].x * mesh.patch_area[p]).sum();
+        let expected = 20.0 * 216.0 * 215.0 / (1.0 - 0.5);
+        let off = (total - expected).abs() / expected;
+        assert!(off < tolerance, "elements {elements}: sum(A B) off by {:.4}%", 100.0 * off);
+    }
+}
