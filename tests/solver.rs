@@ -844,11 +844,11 @@ fn closed_gems_room(elements: bool) -> Scene {
 
 #[test]
 fn a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho() {
-    // All the light lands on some surface, so sum(A B) = emitted power / (1 - rho),
-    // shadows or none: the blocks' shadows must lose no light. With elements each
-    // receiver sees the blocks of the shooter near it, within 0.05% (measured the
-    // unshot rest included: 0.01%); without, receivers next to a large shooter's edge see it
-    // from their centres only and miss some of its light (measured 0.6%).
+    // All the light lands on some surface, so sum(A B) = emitted power / (1 - rho): the
+    // blocks' shadows (shadows 4) must lose no light. With elements each receiver sees
+    // the blocks of the shooter near it: within 0.05% (measured, the unshot rest
+    // included: 0.01%); without, receivers next to a large shooter's edge see it from
+    // their centres only and miss some of its light (measured 0.6%).
     for (elements, tolerance) in [(true, 5e-4), (false, 0.01)] {
         let scene = closed_gems_room(elements);
         let mesh = Mesh::new(&scene);
