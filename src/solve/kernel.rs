@@ -74,16 +74,23 @@ impl Frame {
 }
 
 impl Polygon {
-    /// The shooter `corners` (counter-clockwise seen from its front, unit front normal
-    /// `normal`) as seen from the plane of `frame`; `scale` is the size of the geometry
+    /// The shooter `corners` (a convex polygon of 3 to 7 vertices, counter-clockwise seen
+    /// from its front, unit front normal `normal`) as seen from the plane of `frame`; `scale` is the size of the geometry
     /// (sets the clip margin). `None` if no part of it is above the plane.
-    pub fn new(frame: &Frame, corners: &[DVec3; 4], normal: DVec3, scale: f64) -> Option<Polygon> {
-        let local = corners.map(|c| frame.local(c));
+    pub fn new(frame: &Frame, corners: &[DVec3], normal: DVec3, scale: f64) -> Option<Polygon> {
+        let n = corners.len();
+        if !(3..MAX_VERTICES).contains(&n) {
+            return None;
+        }
+        let mut local = [DVec3::ZERO; MAX_VERTICES];
+        for (l, &c) in local.iter_mut().zip(corners) {
+            *l = frame.local(c);
+        }
         let eps = CLIP_EPS * scale;
         let mut clipped = [DVec3::ZERO; MAX_VERTICES];
         let mut m = 0;
-        for k in 0..4 {
-            let (a, b) = (local[k], local[(k + 1) % 4]);
+        for k in 0..n {
+            let (a, b) = (local[k], local[(k + 1) % n]);
             let (da, db) = (a.z - eps, b.z - eps);
             if da > 0.0 {
                 clipped[m] = a;

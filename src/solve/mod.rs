@@ -53,6 +53,7 @@
 //! whatever the number of threads.
 
 pub mod ambient;
+pub mod contact;
 pub mod formfactor;
 pub mod kernel;
 pub mod visibility;
@@ -233,6 +234,8 @@ struct SurfaceInfo {
     emission: DVec3,
     corners: [DVec3; 4],
     bounds: Aabb,
+    /// The footprints of the surfaces lying on it, in its (s, t) (`contact::covers`).
+    covers: Vec<contact::Quad2>,
 }
 
 /// `Receiving::polygon_of` for a block without a polygon.
@@ -279,7 +282,11 @@ impl Receiving {
 /// A block of the shooting patch's elements, shooting as one polygon.
 #[derive(Clone, Copy, Debug)]
 struct Block {
-    corners: [DVec3; 4],
+    /// The polygon its light leaves from: its corners (the first four), or where a
+    /// surface lies on part of it (`contact`), the part beyond that surface's edge
+    /// (`shape[..shape_len]`).
+    shape: [DVec3; 5],
+    shape_len: u8,
     /// What it sends: the relaxation factor times its elements' mean unshot radiosity.
     power: DVec3,
     /// The visibility target (stratum) its rays go to.
@@ -291,9 +298,16 @@ struct Block {
     size: f64,
     children: [u16; 4],
     child_count: u8,
-    /// Its centre and area: the block as a point, for interpolated form factors.
+    /// Its centre and area: the block as a point, for interpolated form factors (of
+    /// `shape`).
     center: DVec3,
     area: f64,
+}
+
+impl Block {
+    fn shape(&self) -> &[DVec3] {
+        &self.shape[..usize::from(self.shape_len)]
+    }
 }
 
 /// The shooter of the current shot.
@@ -402,7 +416,7 @@ impl<'m> Solver<'m> {
         let reflect: Vec<DVec3> = (0..n).map(|p| material_of(p).reflect).collect();
         let emission: Vec<DVec3> = (0..n).map(|p| material_of(p).emission).collect();
         let emitted_power = emission.iter().zip(&mesh.patch_area).map(|(e, a)| e.element_sum() * a).sum();
-        let surfaces: Vec<SurfaceInfo> = mesh
+        let mut surfaces: Vec<SurfaceInfo> = mesh
             .surfaces
             .iter()
             .map(|sm| {
@@ -442,6 +456,10 @@ impl<'m> Solver<'m> {
             }
         }
         let scale = bounds.extent().max_element().max(bounds.min.abs().max(bounds.max.abs()).max_element());
+        let shapes: Vec<Parallelogram> = mesh.surfaces.iter().map(|sm| sm.shape).collect();
+        for (r, info) in surfaces.iter_mut().enumerate() {
+            info.covers = contact::covers(&shapes, r, scale);
+        }
         let mut solver = Solver {
             mesh,
             shadow_rays: scene.solve.shadow_rays,
@@ -581,7 +599,6 @@ impl<'m> Solver<'m> {
             occluders: &self.occluders,
             shooter_shape: &mesh.surfaces[shooter_surface].shape,
             shooter_surface,
-            shooter,
             corners,
             normal,
             any_power: shot.blocks.iter().any(|b| b.power.abs().max_element() > 0.0),
@@ -642,8 +659,9 @@ impl<'m> Solver<'m> {
     /// powers, and its ray targets.
     fn prepare_shooter(&mut self, shooter: usize, omega: f64) {
         let mesh = self.mesh;
-        let (s, _, _) = mesh.patch_coords(shooter);
+        let (s, pi, pj) = mesh.patch_coords(shooter);
         let sm = &mesh.surfaces[s];
+        let covers = &self.surfaces[s].covers;
         let corners = mesh.patch_corners(shooter);
         let (origin, es, et) = (corners[0], corners[1] - corners[0], corners[3] - corners[0]);
         let [m, n] = sm.elements;
@@ -689,8 +707,10 @@ impl<'m> Solver<'m> {
                         ((ct * kt as f64) as usize).min(kt - 1) * ks + ((cs * ks as f64) as usize).min(ks - 1);
                     let corners = [p(s0, t0), p(s1, t0), p(s1, t1), p(s0, t1)];
                     let block_size = ((s1 - s0) * es).length().max(((t1 - t0) * et).length());
-                    shot.blocks.push(Block {
-                        corners,
+                    let area = ((s1 - s0) * es).cross((t1 - t0) * et).length();
+                    let mut block = Block {
+                        shape: [corners[0], corners[1], corners[2], corners[3], corners[3]],
+                        shape_len: 4,
                         power: mean * omega,
                         stratum: stratum as u8,
                         level: level as u8,
@@ -699,8 +719,27 @@ impl<'m> Solver<'m> {
                         children: [0; 4],
                         child_count: 0,
                         center: p(cs, ct),
-                        area: ((s1 - s0) * es).cross((t1 - t0) * et).length(),
-                    });
+                        area,
+                    };
+                    if !covers.is_empty() {
+                        // In the surface's (s, t): its light leaves from its uncovered part.
+                        let (u, v) = (f64::from(sm.u), f64::from(sm.v));
+                        let (i, j) = (f64::from(pi), f64::from(pj));
+                        let (a0, a1, b0, b1) = ((i + s0) / u, (i + s1) / u, (j + t0) / v, (j + t1) / v);
+                        if let contact::Uncovered::Part { vertices, count, ratio } =
+                            contact::uncovered(a0, a1, b0, b1, covers)
+                        {
+                            for (k, &(a, b)) in vertices[..count].iter().enumerate() {
+                                block.shape[k] = sm.shape.point(a, b);
+                            }
+                            block.shape_len = count as u8;
+                            let (ca, cb) = contact::centroid(&vertices[..count]);
+                            block.center = sm.shape.point(ca, cb);
+                            block.area = area * ratio;
+                            block.power = mean * omega / ratio;
+                        }
+                    }
+                    shot.blocks.push(block);
                     size = size.max(block_size);
                     // Its parent: the block of the level above holding its first element
                     // (the levels nest: level l's cuts are among level l + 1's); unless
@@ -837,6 +876,7 @@ fn surface_info(sm: &SurfaceMesh, reflect: DVec3, emission: DVec3) -> SurfaceInf
         emission,
         corners,
         bounds: Aabb::from_points(&corners),
+        covers: Vec::new(),
     }
 }
 
@@ -1295,7 +1335,6 @@ struct ReceivingContext<'a> {
     occluders: &'a Occluders,
     shooter_shape: &'a Parallelogram,
     shooter_surface: usize,
-    shooter: usize,
     corners: [DVec3; 4],
     normal: DVec3,
     /// Some block of the shooter has light to send (else no surface receives).
@@ -1324,7 +1363,7 @@ impl ReceivingContext<'_> {
         if !facing {
             return;
         }
-        let Some(whole) = Polygon::new(&info.frame, corners, normal, self.scale) else { return };
+        let Some(whole) = Polygon::new(&info.frame, shot.blocks[0].shape(), normal, self.scale) else { return };
         rec.polygons.push(whole);
         rec.levels = shot.level_for(box_distance(&info.bounds, &shot.bounds), shot.levels) + 1;
         // Only the blocks some row of this surface can refine to: the children of the
@@ -1339,8 +1378,7 @@ impl ReceivingContext<'_> {
                 continue;
             }
             for &c in &block.children[..usize::from(block.child_count)] {
-                if let Some(poly) = Polygon::new(&info.frame, &shot.blocks[usize::from(c)].corners, normal, self.scale)
-                {
+                if let Some(poly) = Polygon::new(&info.frame, shot.blocks[usize::from(c)].shape(), normal, self.scale) {
                     rec.polygon_of[usize::from(c)] = rec.polygons.len() as u16;
                     rec.polygons.push(poly);
                 }
@@ -1356,9 +1394,9 @@ impl ReceivingContext<'_> {
         rec.targets_local = targets.map(|t| info.frame.local(t));
         rec.shooter_normal = info.frame.local_dir(normal);
         rec.point = PointShooter {
-            center: info.frame.local(shot.center),
+            center: info.frame.local(shot.blocks[0].center),
             normal: rec.shooter_normal,
-            area: mesh.patch_area[self.shooter],
+            area: shot.blocks[0].area,
         };
         if self.rays == 0 {
             return;
@@ -2175,7 +2213,7 @@ mod tests {
             let mut solver = Solver::new(&scene, &mesh);
             solver.prepare_shooter(0, 1.0);
             let shot = &solver.shooter;
-            let area = |b: &Block| (b.corners[1] - b.corners[0]).cross(b.corners[3] - b.corners[0]).length();
+            let area = |b: &Block| (b.shape[1] - b.shape[0]).cross(b.shape[3] - b.shape[0]).length();
             for (k, block) in shot.blocks.iter().enumerate() {
                 let children = &block.children[..usize::from(block.child_count)];
                 let single = area(block) <= 2.0 / f64::from(m * n) * (1.0 + 1e-9);
@@ -2197,8 +2235,7 @@ mod tests {
                 for &c in children {
                     let c = &shot.blocks[usize::from(c)];
                     assert_eq!(c.level, block.level + 1);
-                    assert!(c
-                        .corners
+                    assert!(c.shape[..4]
                         .iter()
                         .all(|p| p.cmpge(block.bounds.min - 1e-12).all() && p.cmple(block.bounds.max + 1e-12).all()));
                 }

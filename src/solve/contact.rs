@@ -1,0 +1,193 @@
+//! Surfaces lying on others, face to face (a block's bottom on the floor): the part of a
+//! surface they cover gets no light and sends none, so a shooting block of elements that
+//! a cover's edge crosses sends its light from its uncovered part.
+//!
+//! Without this, a floor element across a block's footprint shot its light (the light
+//! its receiver got, spread over the element) from the whole element, half of it under
+//! the block, and the block's face beside it, which sees only the part in front of its
+//! plane, got half the light of the floor next to it: a block face on a floor of
+//! elements its size was 4% dark when the element centres fell under the block.
+
+use crate::geom::Parallelogram;
+
+/// A convex polygon in a surface's (s, t) coordinates, counter-clockwise.
+pub type Quad2 = [(f64, f64); 4];
+
+/// Whether two unit normals are opposite (to this in their dot product).
+const FACING: f64 = 1e-9;
+/// How near to a surface's plane, for the scene's size, a cover must lie.
+const ON_PLANE: f64 = 1e-9;
+
+/// The footprints, in `shapes[r]`'s (s, t) coordinates, of the other surfaces lying on
+/// it face to face (coplanar, facing the other way, overlapping it).
+pub fn covers(shapes: &[Parallelogram], r: usize, scale: f64) -> Vec<Quad2> {
+    let a = &shapes[r];
+    let mut out = Vec::new();
+    for (c, cover) in shapes.iter().enumerate() {
+        if c == r || a.normal.dot(cover.normal) > -1.0 + FACING {
+            continue;
+        }
+        let corners = cover.corners();
+        if corners.iter().any(|&p| a.distance(p).abs() > ON_PLANE * scale) {
+            continue;
+        }
+        let quad = counter_clockwise(corners.map(|p| a.coords(p)));
+        if area(&clip_to(&[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)], &quad)) > 0.0 {
+            out.push(quad);
+        }
+    }
+    out
+}
+
+/// What of the (s, t) rectangle `[s0, s1] x [t0, t1]` sends light, given `covers`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Uncovered {
+    /// No cover meets it (or covers take all of it: nothing to move the light to).
+    Whole,
+    /// Covers take part of it: the light goes to this convex part (`count` vertices,
+    /// counter-clockwise), whose area is `ratio` of the rectangle's.
+    Part { vertices: [(f64, f64); 5], count: usize, ratio: f64 },
+}
+
+/// The part of a rectangle its light comes from: the whole rectangle, or (a cover's edge
+/// crossing it) the rectangle beyond that edge. Where covers meet it across several
+/// edges (a cover's corner inside it), the largest such part stands for the rest.
+pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncovered {
+    let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
+    let whole = area(&rect);
+    let mut best: Option<(Vec<(f64, f64)>, f64)> = None;
+    let mut covered = 0.0;
+    for quad in covers {
+        let inside = area(&clip_to(&rect, quad));
+        if inside <= 1e-12 * whole {
+            continue;
+        }
+        covered += inside;
+        for k in 0..4 {
+            let (p, q) = (quad[k], quad[(k + 1) % 4]);
+            // The rectangle beyond edge p -> q (to its right: the cover is to its left).
+            let part = clip_half(&rect, (q, p));
+            let a = area(&part);
+            if a > best.as_ref().map_or(0.0, |b| b.1) {
+                best = Some((part, a));
+            }
+        }
+    }
+    match best {
+        Some((part, a)) if covered < whole * (1.0 - 1e-9) && part.len() <= 5 => {
+            let mut vertices = [(0.0, 0.0); 5];
+            vertices[..part.len()].copy_from_slice(&part);
+            Uncovered::Part { vertices, count: part.len(), ratio: a / whole }
+        }
+        _ => Uncovered::Whole,
+    }
+}
+
+fn counter_clockwise(mut quad: Quad2) -> Quad2 {
+    if signed_area(&quad) < 0.0 {
+        quad.reverse();
+    }
+    quad
+}
+
+fn signed_area(poly: &[(f64, f64)]) -> f64 {
+    let n = poly.len();
+    (0..n).map(|k| poly[k].0 * poly[(k + 1) % n].1 - poly[(k + 1) % n].0 * poly[k].1).sum::<f64>() * 0.5
+}
+
+/// The area of a polygon (either orientation).
+pub fn area(poly: &[(f64, f64)]) -> f64 {
+    signed_area(poly).abs()
+}
+
+/// `poly` cut to the left of the directed line a -> b (Sutherland-Hodgman).
+fn clip_half(poly: &[(f64, f64)], (a, b): ((f64, f64), (f64, f64))) -> Vec<(f64, f64)> {
+    let side = |p: (f64, f64)| (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0);
+    let mut out = Vec::with_capacity(poly.len() + 1);
+    for k in 0..poly.len() {
+        let (p, q) = (poly[k], poly[(k + 1) % poly.len()]);
+        let (dp, dq) = (side(p), side(q));
+        if dp >= 0.0 {
+            out.push(p);
+        }
+        if (dp >= 0.0) != (dq >= 0.0) {
+            let u = dp / (dp - dq);
+            out.push((p.0 + u * (q.0 - p.0), p.1 + u * (q.1 - p.1)));
+        }
+    }
+    out
+}
+
+/// `poly` cut to the convex, counter-clockwise `quad`.
+fn clip_to(poly: &[(f64, f64)], quad: &Quad2) -> Vec<(f64, f64)> {
+    let mut out = poly.to_vec();
+    for k in 0..4 {
+        if out.is_empty() {
+            break;
+        }
+        out = clip_half(&out, (quad[k], quad[(k + 1) % 4]));
+    }
+    out
+}
+
+/// The centroid of a polygon of non-zero area.
+pub fn centroid(poly: &[(f64, f64)]) -> (f64, f64) {
+    let n = poly.len();
+    let (mut cx, mut cy) = (0.0, 0.0);
+    for k in 0..n {
+        let (p, q) = (poly[k], poly[(k + 1) % n]);
+        let w = p.0 * q.1 - q.0 * p.1;
+        cx += (p.0 + q.0) * w;
+        cy += (p.1 + q.1) * w;
+    }
+    let a = signed_area(poly);
+    (cx / (6.0 * a), cy / (6.0 * a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+
+    fn floor_and_box_bottom(x0: f64, x1: f64) -> Vec<Parallelogram> {
+        let floor = Parallelogram::new(DVec3::ZERO, DVec3::new(0.0, 0.0, 1.0), DVec3::new(1.0, 0.0, 0.0)).unwrap();
+        let bottom =
+            Parallelogram::new(DVec3::new(x0, 0.0, 0.4), DVec3::new(x1, 0.0, 0.4), DVec3::new(x0, 0.0, 0.6)).unwrap();
+        let above =
+            Parallelogram::new(DVec3::new(x0, 0.1, 0.4), DVec3::new(x1, 0.1, 0.4), DVec3::new(x0, 0.1, 0.6)).unwrap();
+        vec![floor, bottom, above]
+    }
+
+    #[test]
+    fn a_surface_face_down_on_another_covers_it_and_one_above_does_not() {
+        let shapes = floor_and_box_bottom(0.3, 0.5);
+        let covers = covers(&shapes, 0, 1.0);
+        assert_eq!(covers.len(), 1);
+        // The floor's s runs along z, t along x: the bottom covers s 0.4..0.6, t 0.3..0.5.
+        assert!((area(&covers[0]) - 0.04).abs() < 1e-12);
+        assert!(super::covers(&shapes, 1, 1.0).len() == 1, "and the floor covers the bottom");
+        assert!(super::covers(&shapes, 2, 1.0).is_empty());
+    }
+
+    #[test]
+    fn a_rectangle_an_edge_crosses_sends_its_light_from_beyond_the_edge() {
+        let cover = counter_clockwise([(0.25, 0.0), (1.0, 0.0), (1.0, 1.0), (0.25, 1.0)]);
+        match uncovered(0.0, 1.0, 0.0, 1.0, &[cover]) {
+            Uncovered::Part { vertices, count, ratio } => {
+                assert!((ratio - 0.25).abs() < 1e-12);
+                let (cx, cy) = centroid(&vertices[..count]);
+                assert!((cx - 0.125).abs() < 1e-12 && (cy - 0.5).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+        // Untouched, or wholly covered: the whole rectangle.
+        assert_eq!(uncovered(0.0, 0.2, 0.0, 1.0, &[cover]), Uncovered::Whole);
+        assert_eq!(uncovered(0.3, 0.9, 0.0, 1.0, &[cover]), Uncovered::Whole);
+        // A cover's corner inside: the larger side beyond one of its edges.
+        let corner = counter_clockwise([(0.5, 0.75), (2.0, 0.75), (2.0, 2.0), (0.5, 2.0)]);
+        match uncovered(0.0, 1.0, 0.0, 1.0, &[corner]) {
+            Uncovered::Part { ratio, .. } => assert!((ratio - 0.75).abs() < 1e-12),
+            other => panic!("{other:?}"),
+        }
+    }
+}
