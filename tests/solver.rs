@@ -847,8 +847,8 @@ fn a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho() {
     // All the light lands on some surface, so sum(A B) = emitted power / (1 - rho): the
     // blocks' shadows (shadows 4) must lose no light. With elements each receiver sees
     // the blocks of the shooter near it: within 0.05% (measured, the unshot rest
-    // included: 0.01%); without, receivers next to a large shooter's edge see it from
-    // their centres only and miss some of its light (measured 0.6%).
+    // included: 0.003%); without, receivers next to a large shooter's edge see it from
+    // their centres only and miss some of its light (measured 0.5%).
     for (elements, tolerance) in [(true, 5e-4), (false, 0.01)] {
         let scene = closed_gems_room(elements);
         let mesh = Mesh::new(&scene);
@@ -858,5 +858,54 @@ fn a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho() {
         let expected = 20.0 * 216.0 * 215.0 / (1.0 - 0.5);
         let off = (total - expected).abs() / expected;
         assert!(off < tolerance, "elements {elements}: sum(A B) off by {:.4}%", 100.0 * off);
+    }
+}
+
+/// A lit room with a box standing on its floor from x = `x0` to `x1` (z 0.4 to 0.6, 0.25
+/// high, its bottom face down on the floor), the floor `floor` x `floor` elements.
+fn box_on_a_floor(x0: f64, x1: f64, floor: u32) -> Scene {
+    let (z0, z1, h, e) = (0.4, 0.6, 0.25, floor / 2);
+    scene(&format!(
+        "gn_material w radiosity reflect 0.7 0.7 0.7\n\
+         gn_material f radiosity reflect 0.8 0.8 0.8\n\
+         gn_material b radiosity reflect 0.6 0.6 0.6\n\
+         gn_material lamp radiosity reflect 0 0 0 emission 10 10 10\n\
+         gn_model floor recsurface {{{{0 0 0}} {{0 0 1}} {{1 0 0}}}} subdivide 2 2 elements {e} {e} material f\n\
+         gn_model ceiling recsurface {{{{0 1 0}} {{1 1 0}} {{0 1 1}}}} subdivide 4 4 elements 4 4 material w\n\
+         gn_model back recsurface {{{{0 0 0}} {{1 0 0}} {{0 1 0}}}} subdivide 4 4 elements 4 4 material w\n\
+         gn_model left recsurface {{{{0 0 0}} {{0 1 0}} {{0 0 1}}}} subdivide 4 4 elements 4 4 material w\n\
+         gn_model right recsurface {{{{1 0 0}} {{1 0 1}} {{1 1 0}}}} subdivide 4 4 elements 4 4 material w\n\
+         gn_model lamp recsurface {{{{0.4 0.99 0.4}} {{0.6 0.99 0.4}} {{0.4 0.99 0.6}}}} subdivide 2 2 material lamp\n\
+         gn_model west recsurface {{{{{x0} 0 {z0}}} {{{x0} 0 {z1}}} {{{x0} {h} {z0}}}}} elements 8 8 material b\n\
+         gn_model east recsurface {{{{{x1} 0 {z0}}} {{{x1} {h} {z0}}} {{{x1} 0 {z1}}}}} elements 8 8 material b\n\
+         gn_model top recsurface {{{{{x0} {h} {z0}}} {{{x1} {h} {z0}}} {{{x0} {h} {z1}}}}} elements 8 8 material b\n\
+         gn_model bottom recsurface {{{{{x0} 0 {z0}}} {{{x1} 0 {z0}}} {{{x0} 0 {z1}}}}} material b\n\
+         gn_model south recsurface {{{{{x0} 0 {z0}}} {{{x0} {h} {z0}}} {{{x1} 0 {z0}}}}} elements 8 8 material b\n\
+         gn_model north recsurface {{{{{x0} 0 {z1}}} {{{x1} 0 {z1}}} {{{x0} {h} {z1}}}}} elements 8 8 material b\n\
+         gn_camera c eye 0.5 0.5 3 lookat 0.5 0.5 0 shadows 4\n\
+         gn_render c threshold 0.0001\n"
+    ))
+}
+
+#[test]
+fn a_box_face_gets_the_light_of_the_floor_beside_it_wherever_the_floor_elements_edges_fall() {
+    // The west and east faces see the floor beside them at point-blank range. With the
+    // floor in 8 x 8 elements, the box's edges cross floor elements whose centres lie
+    // under the box (x0 = 0.415, x1 = 0.71) or beside it (0.335): each face's light must
+    // still be the one it gets on a floor of 64 x 64 elements, within 2.5%. (Before the
+    // floor's elements sent their light from their parts beside the box, the faces were
+    // up to 4.1% dark; now within 2.1%.)
+    let face = |scene: &Scene, name: &str| {
+        let mesh = Mesh::new(scene);
+        let solution = Solver::new(scene, &mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new());
+        let s = scene.surfaces.iter().position(|s| s.name == name).expect("the face");
+        mesh.surface_mean(s, &solution.radiosity).x
+    };
+    for (x0, x1) in [(0.415, 0.71), (0.335, 0.585)] {
+        let (coarse, fine) = (box_on_a_floor(x0, x1, 8), box_on_a_floor(x0, x1, 64));
+        for name in ["west", "east"] {
+            let (c, f) = (face(&coarse, name), face(&fine, name));
+            assert!(f > 0.0 && ((c - f) / f).abs() < 0.025, "box {x0}..{x1}, {name}: {c} on 8 x 8, {f} on 64 x 64");
+        }
     }
 }

@@ -1,6 +1,7 @@
 //! Surfaces lying on others, face to face (a block's bottom on the floor): the part of a
-//! surface they cover gets no light and sends none, so a shooting block of elements that
-//! a cover's edge crosses sends its light from its uncovered part.
+//! surface they cover gets no light and sends none. So a shooting block of elements that
+//! a cover's edge crosses sends its light from its uncovered part, and an element a
+//! cover's edge crosses receives on its free share only, as its rays from there see.
 //!
 //! Without this, a floor element across a block's footprint shot its light (the light
 //! its receiver got, spread over the element) from the whole element, half of it under
@@ -81,6 +82,25 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
         }
         _ => Uncovered::Whole,
     }
+}
+
+/// The share of the (s, t) rectangle `[s0, s1] x [t0, t1]` that `covers` leave free
+/// (covers taken not to overlap one another, as solid blocks' bottoms do not).
+pub fn free_share(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> f64 {
+    let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
+    let whole = area(&rect);
+    let covered: f64 = covers.iter().map(|quad| area(&clip_to(&rect, quad))).sum();
+    (1.0 - covered / whole).max(0.0)
+}
+
+/// Whether (s, t) lies inside one of `covers` (on an edge counts as inside).
+pub fn is_covered(s: f64, t: f64, covers: &[Quad2]) -> bool {
+    covers.iter().any(|quad| {
+        (0..4).all(|k| {
+            let (a, b) = (quad[k], quad[(k + 1) % 4]);
+            (b.0 - a.0) * (t - a.1) - (b.1 - a.1) * (s - a.0) >= 0.0
+        })
+    })
 }
 
 fn counter_clockwise(mut quad: Quad2) -> Quad2 {
@@ -183,6 +203,8 @@ mod tests {
         // Untouched, or wholly covered: the whole rectangle.
         assert_eq!(uncovered(0.0, 0.2, 0.0, 1.0, &[cover]), Uncovered::Whole);
         assert_eq!(uncovered(0.3, 0.9, 0.0, 1.0, &[cover]), Uncovered::Whole);
+        assert!((free_share(0.0, 1.0, 0.0, 1.0, &[cover]) - 0.25).abs() < 1e-12);
+        assert!(is_covered(0.5, 0.5, &[cover]) && !is_covered(0.2, 0.5, &[cover]));
         // A cover's corner inside: the larger side beyond one of its edges.
         let corner = counter_clockwise([(0.5, 0.75), (2.0, 0.75), (2.0, 2.0), (0.5, 2.0)]);
         match uncovered(0.0, 1.0, 0.0, 1.0, &[corner]) {

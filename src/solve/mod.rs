@@ -236,6 +236,49 @@ struct SurfaceInfo {
     bounds: Aabb,
     /// The footprints of the surfaces lying on it, in its (s, t) (`contact::covers`).
     covers: Vec<contact::Quad2>,
+    /// Its element-centre receivers whose elements a cover's edge crosses, by receiver.
+    straddles: Vec<Straddle>,
+}
+
+/// An element-centre receiver whose element a cover's edge crosses: it gets light on its
+/// free share only, seen from its rays' origins outside the covers.
+#[derive(Clone, Copy, Debug)]
+struct Straddle {
+    /// Its receiver within the surface (row * columns + column).
+    receiver: u32,
+    /// The share of its element no cover takes.
+    free: f64,
+    /// For k ray targets (index k - 1), bit q: the origin of target q's rays is covered.
+    covered: [u8; 4],
+}
+
+/// The straddling receivers of a surface of element centres (`covers` in its (s, t)).
+fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<Straddle> {
+    let mut out = Vec::new();
+    if covers.is_empty() || !sm.has_elements || sm.vertex_receivers {
+        return out;
+    }
+    let (cols, rows) = sm.element_grid();
+    let (w, h) = (1.0 / f64::from(cols), 1.0 / f64::from(rows));
+    for j in 0..rows {
+        for i in 0..cols {
+            let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
+            let free = contact::free_share(s0, s0 + w, t0, t0 + h, covers);
+            if free <= 1e-9 || free >= 1.0 - 1e-9 {
+                continue;
+            }
+            let mut covered = [0u8; 4];
+            for (k, bits) in covered.iter_mut().enumerate() {
+                for (q, (a, b)) in visibility::origin_offsets(k + 1)[..=k].iter().enumerate() {
+                    if contact::is_covered(sm.receiver_s(i) + a * w, sm.receiver_t(j) + b * h, covers) {
+                        *bits |= 1 << q;
+                    }
+                }
+            }
+            out.push(Straddle { receiver: sm.receiver(i, j) as u32 - sm.first_receiver, free, covered });
+        }
+    }
+    out
 }
 
 /// `Receiving::polygon_of` for a block without a polygon.
@@ -459,6 +502,7 @@ impl<'m> Solver<'m> {
         let shapes: Vec<Parallelogram> = mesh.surfaces.iter().map(|sm| sm.shape).collect();
         for (r, info) in surfaces.iter_mut().enumerate() {
             info.covers = contact::covers(&shapes, r, scale);
+            info.straddles = straddles(&mesh.surfaces[r], &info.covers);
         }
         let mut solver = Solver {
             mesh,
@@ -629,6 +673,7 @@ impl<'m> Solver<'m> {
             shooter: &self.shooter,
             rays,
             kernel: self.kernel,
+            coarse,
         };
         let (c, d, bands) = if coarse {
             (&mut self.pending, &mut self.coarse_delta, &self.coarse_bands)
@@ -877,6 +922,7 @@ fn surface_info(sm: &SurfaceMesh, reflect: DVec3, emission: DVec3) -> SurfaceInf
         corners,
         bounds: Aabb::from_points(&corners),
         covers: Vec::new(),
+        straddles: Vec::new(),
     }
 }
 
@@ -1426,6 +1472,8 @@ struct ShotContext<'a> {
     shooter: &'a Shooter,
     rays: u8,
     kernel: Kernel,
+    /// A coarse shot: `receivers` are patch quarters, which no straddling applies to.
+    coarse: bool,
 }
 
 impl ShotContext<'_> {
@@ -1486,6 +1534,37 @@ impl ShotContext<'_> {
                     self.shade(sm, &tile, shadows, list, &mut vis);
                 }
                 View::Trace => self.trace(sm, &tile, candidates, &rec.targets, &mut vis, &mut cache),
+            }
+            // Receivers whose elements a cover's edge crosses: light on their free share,
+            // seen from their rays' origins outside the covers.
+            let mut free = [[1.0f64; LANES]; LANES];
+            let mut straddled = false;
+            if !self.coarse && !info.straddles.is_empty() && !matches!(view, View::Blocked) {
+                let count = shooter.sample_count.clamp(1, 4);
+                for (r, vr) in vis.iter_mut().enumerate().take(band.rows as usize) {
+                    let first = (band.row0 + r as u32) * cols + col0;
+                    let from = info.straddles.partition_point(|x| x.receiver < first);
+                    for st in info.straddles[from..].iter().take_while(|x| x.receiver < first + ncol) {
+                        let l = (st.receiver - first) as usize;
+                        straddled = true;
+                        free[r][l] = st.free;
+                        let covered = st.covered[count - 1];
+                        let (mut sum, mut seen) = (0.0, 0u8);
+                        for (q, target) in vr.iter().enumerate().take(count) {
+                            if covered & (1 << q) == 0 {
+                                sum += target[l];
+                                seen += 1;
+                            }
+                        }
+                        if seen > 0 && usize::from(seen) < count {
+                            for (q, target) in vr.iter_mut().enumerate().take(count) {
+                                if covered & (1 << q) != 0 {
+                                    target[l] = sum / f64::from(seen);
+                                }
+                            }
+                        }
+                    }
+                }
             }
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
@@ -1635,6 +1714,13 @@ impl ShotContext<'_> {
                                 delta[1][l] += block.power.y * fv;
                                 delta[2][l] += block.power.z * fv;
                             }
+                        }
+                    }
+                }
+                if straddled {
+                    for d in &mut delta {
+                        for (d, f) in d.iter_mut().zip(&free[r]) {
+                            *d *= f;
                         }
                     }
                 }
