@@ -9,7 +9,7 @@
 //! plane, got half the light of the floor next to it: a block face on a floor of
 //! elements its size was 4% dark when the element centres fell under the block.
 
-use crate::geom::Parallelogram;
+use crate::geom::Bvh;
 
 /// A convex polygon in a surface's (s, t) coordinates, counter-clockwise.
 pub type Quad2 = [(f64, f64); 4];
@@ -19,12 +19,18 @@ const FACING: f64 = 1e-9;
 /// How near to a surface's plane, for the scene's size, a cover must lie.
 const ON_PLANE: f64 = 1e-9;
 
-/// The footprints, in `shapes[r]`'s (s, t) coordinates, of the other surfaces lying on
-/// it face to face (coplanar, facing the other way, overlapping it).
-pub fn covers(shapes: &[Parallelogram], r: usize, scale: f64) -> Vec<Quad2> {
+/// The footprints, in surface `r`'s (s, t) coordinates, of the other surfaces lying on
+/// it face to face (coplanar, facing the other way, overlapping it); `surfaces` holds
+/// every surface (primitive k is surface k), `scale` the scene's size.
+pub fn covers(surfaces: &Bvh, r: usize, scale: f64) -> Vec<Quad2> {
+    let shapes = surfaces.prims();
     let a = &shapes[r];
+    let mut found = Vec::new();
+    surfaces.overlapping(&a.aabb(), |c| found.push(c));
+    found.sort_unstable();
     let mut out = Vec::new();
-    for (c, cover) in shapes.iter().enumerate() {
+    for c in found {
+        let cover = &shapes[c];
         if c == r || a.normal.dot(cover.normal) > -1.0 + FACING {
             continue;
         }
@@ -167,6 +173,7 @@ pub fn centroid(poly: &[(f64, f64)]) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::Parallelogram;
     use glam::DVec3;
 
     fn floor_and_box_bottom(x0: f64, x1: f64) -> Vec<Parallelogram> {
@@ -178,15 +185,19 @@ mod tests {
         vec![floor, bottom, above]
     }
 
+    fn covers(shapes: &[Parallelogram], r: usize) -> Vec<Quad2> {
+        super::covers(&Bvh::new(shapes.to_vec()), r, 1.0)
+    }
+
     #[test]
     fn a_surface_face_down_on_another_covers_it_and_one_above_does_not() {
         let shapes = floor_and_box_bottom(0.3, 0.5);
-        let covers = covers(&shapes, 0, 1.0);
-        assert_eq!(covers.len(), 1);
+        let found = covers(&shapes, 0);
+        assert_eq!(found.len(), 1);
         // The floor's s runs along z, t along x: the bottom covers s 0.4..0.6, t 0.3..0.5.
-        assert!((area(&covers[0]) - 0.04).abs() < 1e-12);
-        assert!(super::covers(&shapes, 1, 1.0).len() == 1, "and the floor covers the bottom");
-        assert!(super::covers(&shapes, 2, 1.0).is_empty());
+        assert!((area(&found[0]) - 0.04).abs() < 1e-12);
+        assert_eq!(covers(&shapes, 1).len(), 1, "and the floor covers the bottom");
+        assert!(covers(&shapes, 2).is_empty());
     }
 
     #[test]

@@ -499,9 +499,9 @@ impl<'m> Solver<'m> {
             }
         }
         let scale = bounds.extent().max_element().max(bounds.min.abs().max(bounds.max.abs()).max_element());
-        let shapes: Vec<Parallelogram> = mesh.surfaces.iter().map(|sm| sm.shape).collect();
+        let occluders = Occluders::new(mesh);
         for (r, info) in surfaces.iter_mut().enumerate() {
-            info.covers = contact::covers(&shapes, r, scale);
+            info.covers = contact::covers(occluders.bvh(), r, scale);
             info.straddles = straddles(&mesh.surfaces[r], &info.covers);
         }
         let mut solver = Solver {
@@ -525,7 +525,7 @@ impl<'m> Solver<'m> {
             surfaces,
             bands,
             chunk_elements,
-            occluders: Occluders::new(mesh),
+            occluders,
             shooter: Shooter::new(),
             chunks: vec![ChunkPower::default(); n.div_ceil(PATCH_CHUNK)],
             next: (0.0, None),

@@ -60,6 +60,11 @@ impl Occluders {
         Occluders { bvh: Bvh::new(mesh.surfaces.iter().map(|s| s.shape).collect()) }
     }
 
+    /// The BVH over every surface (primitive k is surface k).
+    pub fn bvh(&self) -> &Bvh {
+        &self.bvh
+    }
+
     /// Receiving surface `r`'s candidate occluders for a shot from a patch of surface
     /// `shooter_surface` with corners `shooter`, into `list` (cleared first; no
     /// allocation once it has grown), in surface order.
