@@ -46,6 +46,9 @@ pub fn covers(surfaces: &Bvh, r: usize, scale: f64) -> Vec<Quad2> {
     out
 }
 
+/// The most vertices of an [`Uncovered::Part`].
+pub const PART_VERTICES: usize = 6;
+
 /// What of the (s, t) rectangle `[s0, s1] x [t0, t1]` sends light, given `covers`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Uncovered {
@@ -53,41 +56,35 @@ pub enum Uncovered {
     Whole,
     /// Covers take part of it: the light goes to this convex part (`count` vertices,
     /// counter-clockwise), whose area is `ratio` of the rectangle's.
-    Part { vertices: [(f64, f64); 5], count: usize, ratio: f64 },
+    Part { vertices: [(f64, f64); PART_VERTICES], count: usize, ratio: f64 },
 }
 
-/// The part of a rectangle its light comes from: the whole rectangle, or (a cover's edge
-/// crossing it) the rectangle beyond that edge. Where covers meet it across several
-/// edges (a cover's corner inside it), the largest such part stands for the rest.
+/// The part of a rectangle its light comes from: the whole rectangle, or the part of it
+/// beyond the covers that meet it, each cut away along the one of its edges that keeps
+/// the most (a cover's edge crossing it: exactly its free part; two covers' edges, as
+/// an element in the slot between two blocks: the strip between them; a cover's corner
+/// inside it: the larger side).
 pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncovered {
     let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
     let whole = area(&rect);
-    let mut best: Option<(Vec<(f64, f64)>, f64)> = None;
-    let mut covered = 0.0;
+    let mut part = rect.to_vec();
+    let mut cut = false;
     for quad in covers {
-        let inside = area(&clip_to(&rect, quad));
-        if inside <= 1e-12 * whole {
+        if area(&clip_to(&rect, quad)) <= 1e-12 * whole {
             continue;
         }
-        covered += inside;
-        for k in 0..4 {
-            let (p, q) = (quad[k], quad[(k + 1) % 4]);
-            // The rectangle beyond edge p -> q (to its right: the cover is to its left).
-            let part = clip_half(&rect, (q, p));
-            let a = area(&part);
-            if a > best.as_ref().map_or(0.0, |b| b.1) {
-                best = Some((part, a));
-            }
-        }
+        cut = true;
+        // The part beyond edge p -> q lies to its right (the cover is to its left).
+        let beyond = (0..4).map(|k| clip_half(&part, (quad[(k + 1) % 4], quad[k])));
+        part = beyond.max_by(|a, b| area(a).total_cmp(&area(b))).unwrap_or_default();
     }
-    match best {
-        Some((part, a)) if covered < whole * (1.0 - 1e-9) && part.len() <= 5 => {
-            let mut vertices = [(0.0, 0.0); 5];
-            vertices[..part.len()].copy_from_slice(&part);
-            Uncovered::Part { vertices, count: part.len(), ratio: a / whole }
-        }
-        _ => Uncovered::Whole,
+    let a = area(&part);
+    if !cut || a <= 1e-12 * whole || part.len() > PART_VERTICES {
+        return Uncovered::Whole;
     }
+    let mut vertices = [(0.0, 0.0); PART_VERTICES];
+    vertices[..part.len()].copy_from_slice(&part);
+    Uncovered::Part { vertices, count: part.len(), ratio: a / whole }
 }
 
 /// The share of the (s, t) rectangle `[s0, s1] x [t0, t1]` that `covers` leave free
@@ -216,6 +213,16 @@ mod tests {
         assert_eq!(uncovered(0.3, 0.9, 0.0, 1.0, &[cover]), Uncovered::Whole);
         assert!((free_share(0.0, 1.0, 0.0, 1.0, &[cover]) - 0.25).abs() < 1e-12);
         assert!(is_covered(0.5, 0.5, &[cover]) && !is_covered(0.2, 0.5, &[cover]));
+        // Two covers from either side: the strip between them.
+        let other = counter_clockwise([(-1.0, 0.0), (0.1, 0.0), (0.1, 1.0), (-1.0, 1.0)]);
+        match uncovered(0.0, 1.0, 0.0, 1.0, &[cover, other]) {
+            Uncovered::Part { vertices, count, ratio } => {
+                assert!((ratio - 0.15).abs() < 1e-12);
+                let (cx, _) = centroid(&vertices[..count]);
+                assert!((cx - 0.175).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
         // A cover's corner inside: the larger side beyond one of its edges.
         let corner = counter_clockwise([(0.5, 0.75), (2.0, 0.75), (2.0, 2.0), (0.5, 2.0)]);
         match uncovered(0.0, 1.0, 0.0, 1.0, &[corner]) {

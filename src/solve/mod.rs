@@ -328,7 +328,7 @@ struct Block {
     /// The polygon its light leaves from: its corners (the first four), or where a
     /// surface lies on part of it (`contact`), the part beyond that surface's edge
     /// (`shape[..shape_len]`).
-    shape: [DVec3; 5],
+    shape: [DVec3; contact::PART_VERTICES],
     shape_len: u8,
     /// What it sends: the relaxation factor times its elements' mean unshot radiosity.
     power: DVec3,
@@ -754,7 +754,7 @@ impl<'m> Solver<'m> {
                     let block_size = ((s1 - s0) * es).length().max(((t1 - t0) * et).length());
                     let area = ((s1 - s0) * es).cross((t1 - t0) * et).length();
                     let mut block = Block {
-                        shape: [corners[0], corners[1], corners[2], corners[3], corners[3]],
+                        shape: [corners[0], corners[1], corners[2], corners[3], corners[3], corners[3]],
                         shape_len: 4,
                         power: mean * omega,
                         stratum: stratum as u8,
