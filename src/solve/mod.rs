@@ -1538,34 +1538,10 @@ impl ShotContext<'_> {
             // Receivers whose elements a cover's edge crosses: light on their free share,
             // seen from their rays' origins outside the covers.
             let mut free = [[1.0f64; LANES]; LANES];
-            let mut straddled = false;
-            if !self.coarse && !info.straddles.is_empty() && !matches!(view, View::Blocked) {
-                let count = shooter.sample_count.clamp(1, 4);
-                for (r, vr) in vis.iter_mut().enumerate().take(band.rows as usize) {
-                    let first = (band.row0 + r as u32) * cols + col0;
-                    let from = info.straddles.partition_point(|x| x.receiver < first);
-                    for st in info.straddles[from..].iter().take_while(|x| x.receiver < first + ncol) {
-                        let l = (st.receiver - first) as usize;
-                        straddled = true;
-                        free[r][l] = st.free;
-                        let covered = st.covered[count - 1];
-                        let (mut sum, mut seen) = (0.0, 0u8);
-                        for (q, target) in vr.iter().enumerate().take(count) {
-                            if covered & (1 << q) == 0 {
-                                sum += target[l];
-                                seen += 1;
-                            }
-                        }
-                        if seen > 0 && usize::from(seen) < count {
-                            for (q, target) in vr.iter_mut().enumerate().take(count) {
-                                if covered & (1 << q) != 0 {
-                                    target[l] = sum / f64::from(seen);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
+            let straddled = !self.coarse
+                && !info.straddles.is_empty()
+                && !matches!(view, View::Blocked)
+                && self.straddle(info, band, &tile, cols, &mut vis, &mut free);
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
@@ -1748,6 +1724,49 @@ impl ShotContext<'_> {
             }
             col0 += ncol;
         }
+    }
+
+    /// For the receivers of `tile` whose elements a cover's edge crosses (`info.straddles`):
+    /// their free share into `free`, and the visibility of each target whose ray origin
+    /// is covered replaced by the mean of those whose origins are not. Whether there
+    /// were any.
+    #[inline(always)]
+    fn straddle(
+        &self,
+        info: &SurfaceInfo,
+        band: &Band,
+        tile: &Tile,
+        cols: u32,
+        vis: &mut [[[f64; LANES]; 4]; LANES],
+        free: &mut [[f64; LANES]; LANES],
+    ) -> bool {
+        let count = self.shooter.sample_count.clamp(1, 4);
+        let mut any = false;
+        for (r, vr) in vis.iter_mut().enumerate().take(band.rows as usize) {
+            let first = (band.row0 + r as u32) * cols + tile.col0;
+            let from = info.straddles.partition_point(|x| x.receiver < first);
+            for st in info.straddles[from..].iter().take_while(|x| x.receiver < first + tile.ncol) {
+                let l = (st.receiver - first) as usize;
+                any = true;
+                free[r][l] = st.free;
+                let covered = st.covered[count - 1];
+                let (mut sum, mut seen) = (0.0, 0u8);
+                for (q, target) in vr.iter().enumerate().take(count) {
+                    if covered & (1 << q) == 0 {
+                        sum += target[l];
+                        seen += 1;
+                    }
+                }
+                if seen > 0 && usize::from(seen) < count {
+                    for (q, target) in vr.iter_mut().enumerate().take(count) {
+                        if covered & (1 << q) != 0 {
+                            target[l] = sum / f64::from(seen);
+                        }
+                    }
+                }
+            }
+        }
+        any
     }
 
     /// Whether a tile is far enough from the shooter, for its size, to interpolate its
