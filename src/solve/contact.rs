@@ -39,7 +39,7 @@ pub fn covers(surfaces: &Bvh, r: usize, scale: f64) -> Vec<Quad2> {
             continue;
         }
         let quad = counter_clockwise(corners.map(|p| a.coords(p)));
-        if area(&clip_to(&[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)], &quad)) > 0.0 {
+        if covered_area(&[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)], &quad) > 0.0 {
             out.push(quad);
         }
     }
@@ -67,24 +67,24 @@ pub enum Uncovered {
 pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncovered {
     let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
     let whole = area(&rect);
-    let mut part = rect.to_vec();
+    let mut part = Poly::from(&rect);
     let mut cut = false;
     for quad in covers {
-        if area(&clip_to(&rect, quad)) <= 1e-12 * whole {
+        if covered_area(&rect, quad) <= 1e-12 * whole {
             continue;
         }
         cut = true;
         // The part beyond edge p -> q lies to its right (the cover is to its left).
-        let beyond = (0..4).map(|k| clip_half(&part, (quad[(k + 1) % 4], quad[k])));
-        part = beyond.max_by(|a, b| area(a).total_cmp(&area(b))).unwrap_or_default();
+        let beyond = (0..4).map(|k| clip_half(part.as_slice(), (quad[(k + 1) % 4], quad[k])));
+        part = beyond.max_by(|a, b| area(a.as_slice()).total_cmp(&area(b.as_slice()))).unwrap_or_default();
     }
-    let a = area(&part);
-    if !cut || a <= 1e-12 * whole || part.len() > PART_VERTICES {
+    let a = area(part.as_slice());
+    if !cut || a <= 1e-12 * whole || part.len > PART_VERTICES {
         return Uncovered::Whole;
     }
     let mut vertices = [(0.0, 0.0); PART_VERTICES];
-    vertices[..part.len()].copy_from_slice(&part);
-    Uncovered::Part { vertices, count: part.len(), ratio: a / whole }
+    vertices[..part.len].copy_from_slice(part.as_slice());
+    Uncovered::Part { vertices, count: part.len, ratio: a / whole }
 }
 
 /// The share of the (s, t) rectangle `[s0, s1] x [t0, t1]` that `covers` leave free
@@ -92,7 +92,7 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
 pub fn free_share(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> f64 {
     let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
     let whole = area(&rect);
-    let covered: f64 = covers.iter().map(|quad| area(&clip_to(&rect, quad))).sum();
+    let covered: f64 = covers.iter().map(|quad| covered_area(&rect, quad)).sum();
     (1.0 - covered / whole).max(0.0)
 }
 
@@ -123,34 +123,74 @@ pub fn area(poly: &[(f64, f64)]) -> f64 {
     signed_area(poly).abs()
 }
 
-/// `poly` cut to the left of the directed line a -> b (Sutherland-Hodgman).
-fn clip_half(poly: &[(f64, f64)], (a, b): ((f64, f64), (f64, f64))) -> Vec<(f64, f64)> {
+/// A convex polygon of at most `POLY` vertices, on the stack: blocks are cut every shot,
+/// and a shot allocates nothing.
+#[derive(Clone, Copy, Debug, Default)]
+struct Poly {
+    v: [(f64, f64); POLY],
+    len: usize,
+}
+
+/// A rectangle cut by a convex quadrilateral's four edges has at most eight vertices.
+const POLY: usize = 8;
+
+impl Poly {
+    fn from(points: &[(f64, f64)]) -> Poly {
+        let mut p = Poly::default();
+        p.v[..points.len()].copy_from_slice(points);
+        p.len = points.len();
+        p
+    }
+
+    fn as_slice(&self) -> &[(f64, f64)] {
+        &self.v[..self.len]
+    }
+}
+
+/// `poly` cut to the left of the directed line a -> b (Sutherland-Hodgman); a vertex
+/// past `POLY` (not possible for the cuts made here) is dropped.
+fn clip_half(poly: &[(f64, f64)], (a, b): ((f64, f64), (f64, f64))) -> Poly {
     let side = |p: (f64, f64)| (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0);
-    let mut out = Vec::with_capacity(poly.len() + 1);
+    let mut out = Poly::default();
+    let mut push = |p| {
+        if out.len < POLY {
+            out.v[out.len] = p;
+            out.len += 1;
+        }
+    };
     for k in 0..poly.len() {
         let (p, q) = (poly[k], poly[(k + 1) % poly.len()]);
         let (dp, dq) = (side(p), side(q));
         if dp >= 0.0 {
-            out.push(p);
+            push(p);
         }
         if (dp >= 0.0) != (dq >= 0.0) {
             let u = dp / (dp - dq);
-            out.push((p.0 + u * (q.0 - p.0), p.1 + u * (q.1 - p.1)));
+            push((p.0 + u * (q.0 - p.0), p.1 + u * (q.1 - p.1)));
         }
     }
     out
 }
 
-/// `poly` cut to the convex, counter-clockwise `quad`.
-fn clip_to(poly: &[(f64, f64)], quad: &Quad2) -> Vec<(f64, f64)> {
-    let mut out = poly.to_vec();
+/// The area of the rectangle `rect` (corners counter-clockwise from its lowest) that the
+/// convex, counter-clockwise `quad` covers.
+fn covered_area(rect: &[(f64, f64); 4], quad: &Quad2) -> f64 {
+    let (lo, hi) = (rect[0], rect[2]);
+    let outside = quad.iter().all(|p| p.0 <= lo.0)
+        || quad.iter().all(|p| p.0 >= hi.0)
+        || quad.iter().all(|p| p.1 <= lo.1)
+        || quad.iter().all(|p| p.1 >= hi.1);
+    if outside {
+        return 0.0;
+    }
+    let mut out = Poly::from(rect);
     for k in 0..4 {
-        if out.is_empty() {
+        if out.len == 0 {
             break;
         }
-        out = clip_half(&out, (quad[k], quad[(k + 1) % 4]));
+        out = clip_half(out.as_slice(), (quad[k], quad[(k + 1) % 4]));
     }
-    out
+    area(out.as_slice())
 }
 
 /// The centroid of a polygon of non-zero area.

@@ -75,8 +75,9 @@ impl Frame {
 
 impl Polygon {
     /// The shooter `corners` (a convex polygon of 3 to 7 vertices, counter-clockwise seen
-    /// from its front, unit front normal `normal`) as seen from the plane of `frame`; `scale` is the size of the geometry
-    /// (sets the clip margin). `None` if no part of it is above the plane.
+    /// from its front, unit front normal `normal`) as seen from the plane of `frame`;
+    /// `scale` is the size of the geometry (sets the clip margin). `None` if no part of
+    /// it is above the plane (or it has another number of vertices).
     pub fn new(frame: &Frame, corners: &[DVec3], normal: DVec3, scale: f64) -> Option<Polygon> {
         let n = corners.len();
         if !(3..MAX_VERTICES).contains(&n) {
