@@ -8,6 +8,7 @@
 //!     cargo bench --bench gems -- given           # the 2k and 10k rooms as given (plain)
 //!     cargo bench --bench gems -- given-all       # ... and the 30k and 100k (an hour)
 //!     cargo bench --bench gems -- agreement       # 30k with elements vs plain 30k (minutes)
+//!     cargo bench --bench gems -- agreement F.gn  # any room with elements vs plain
 //!     cargo bench --bench gems -- frames          # what progress and frames cost a solve
 //!     cargo bench --bench gems -- frames --runs 25  # ... to a per cent or two (7 minutes)
 //!     cargo bench --bench gems -- memory          # peak memory per element, 100k elements
@@ -194,12 +195,12 @@ fn given(runs: usize, all: bool, reference: &Option<HashMap<String, f64>>) {
     }
 }
 
-/// The 30k room with elements against the plain solve at the same element resolution
-/// (every element a patch).
-fn agreement() {
-    println!("== 30k with elements against the plain solve at the same element resolution");
-    let name = "gems-room-30k-e8.gn";
-    let src = std::fs::read_to_string(format!("{SCENES}/{name}")).expect("run from the crate root");
+/// The 30k room with elements (or the scene files given: `agreement path/to/room.gn`)
+/// against the plain solve at the same element resolution (every element a patch).
+fn agreement(path: &str) {
+    println!("== {path} with elements against the plain solve at the same element resolution");
+    let name = path.rsplit('/').next().unwrap_or(path);
+    let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let with = scene_from(&src);
     let mut plain = with.clone();
     for s in &mut plain.surfaces {
@@ -535,8 +536,15 @@ fn bench() {
     if explicit("given") || explicit("given-all") {
         given(runs, explicit("given-all"), &reference);
     }
+    let files: Vec<&String> = filter.iter().copied().filter(|f| f.ends_with(".gn")).collect();
     if explicit("agreement") {
-        agreement();
+        if files.is_empty() {
+            agreement(&format!("{SCENES}/gems-room-30k-e8.gn"));
+        }
+        for path in &files {
+            agreement(path);
+        }
+        return;
     }
     if run("frames") {
         frames(runs);
@@ -544,7 +552,7 @@ fn bench() {
     if explicit("reference") {
         recompute_reference();
     }
-    for path in filter.iter().filter(|f| f.ends_with(".gn")) {
+    for path in files {
         file(path, runs, &reference);
     }
 }

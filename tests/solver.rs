@@ -887,6 +887,72 @@ fn box_on_a_floor(x0: f64, x1: f64, floor: u32) -> Scene {
     ))
 }
 
+/// Two boxes on a floor of `floor` (`subdivide P P elements E E`) with a slot between
+/// them: the west box's east face and the east box's west face look at each other
+/// across it.
+fn two_boxes_on_a_floor(floor: &str) -> Scene {
+    let boxes = [("w", 0.2, 0.45, 0.25), ("e", 0.5, 0.8, 0.4)];
+    let mut faces = String::new();
+    for (n, x0, x1, h) in boxes {
+        let (z0, z1) = (0.35, 0.65);
+        faces += &format!(
+            "gn_model {n}_west recsurface {{{{{x0} 0 {z0}}} {{{x0} 0 {z1}}} {{{x0} {h} {z0}}}}} elements 8 8 material b\n\
+             gn_model {n}_east recsurface {{{{{x1} 0 {z0}}} {{{x1} {h} {z0}}} {{{x1} 0 {z1}}}}} elements 8 8 material b\n\
+             gn_model {n}_top recsurface {{{{{x0} {h} {z0}}} {{{x1} {h} {z0}}} {{{x0} {h} {z1}}}}} elements 8 8 material b\n\
+             gn_model {n}_bottom recsurface {{{{{x0} 0 {z0}}} {{{x1} 0 {z0}}} {{{x0} 0 {z1}}}}} material b\n\
+             gn_model {n}_south recsurface {{{{{x0} 0 {z0}}} {{{x0} {h} {z0}}} {{{x1} 0 {z0}}}}} elements 8 8 material b\n\
+             gn_model {n}_north recsurface {{{{{x0} 0 {z1}}} {{{x1} 0 {z1}}} {{{x0} {h} {z1}}}}} elements 8 8 material b\n"
+        );
+    }
+    scene(&format!(
+        "gn_material w radiosity reflect 0.7 0.7 0.7\n\
+         gn_material f radiosity reflect 0.8 0.8 0.8\n\
+         gn_material b radiosity reflect 0.6 0.6 0.6\n\
+         gn_material lamp radiosity reflect 0 0 0 emission 10 10 10\n\
+         gn_model floor recsurface {{{{0 0 0}} {{0 0 1}} {{1 0 0}}}} {floor} material f\n\
+         gn_model ceiling recsurface {{{{0 1 0}} {{1 1 0}} {{0 1 1}}}} subdivide 4 4 elements 4 4 material w\n\
+         gn_model back recsurface {{{{0 0 0}} {{1 0 0}} {{0 1 0}}}} subdivide 4 4 elements 4 4 material w\n\
+         gn_model left recsurface {{{{0 0 0}} {{0 1 0}} {{0 0 1}}}} subdivide 4 4 elements 4 4 material w\n\
+         gn_model right recsurface {{{{1 0 0}} {{1 0 1}} {{1 1 0}}}} subdivide 4 4 elements 4 4 material w\n\
+         gn_model lamp recsurface {{{{0.4 0.99 0.4}} {{0.6 0.99 0.4}} {{0.4 0.99 0.6}}}} subdivide 2 2 material lamp\n\
+         {faces}\
+         gn_camera c eye 0.5 0.5 3 lookat 0.5 0.5 0 shadows 4\n\
+         gn_render c threshold 0.0001\n"
+    ))
+}
+
+#[test]
+fn faces_across_a_slot_get_the_light_of_the_floor_between_them_however_large_its_patches() {
+    // The floor between two boxes lights the faces across the slot. A floor patch under
+    // both boxes cannot send its light from one convex part of what they leave free:
+    // cut along one edge of each box, all that was left of a one-patch floor lay beyond
+    // the east box, behind the plane of its west face, which then got no light from the
+    // floor at all, and the rays of both faces aimed under the boxes: 32% and 22% dark
+    // (in the Graphics Gems room, a face 9% dark on a floor of 3 x 3 patches). Against a
+    // floor of 32 x 32 small patches: floors of 4 x 4 and 8 x 8 patches within 2.5%; the
+    // one-patch floor within 12% (measured 11%: four rays per receiver, each standing for
+    // a quarter of a patch the size of the room, cannot resolve a slot's worth of it).
+    let face = |scene: &Scene, name: &str| {
+        let mesh = Mesh::new(scene);
+        let solution = Solver::new(scene, &mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new());
+        let s = scene.surfaces.iter().position(|s| s.name == name).expect("the face");
+        mesh.surface_mean(s, &solution.radiosity).x
+    };
+    let fine = two_boxes_on_a_floor("subdivide 32 32 elements 2 2");
+    let faces = ["w_east", "e_west"].map(|name| face(&fine, name));
+    for (floor, within) in [
+        ("subdivide 1 1 elements 16 16", 0.12),
+        ("subdivide 4 4 elements 16 16", 0.025),
+        ("subdivide 8 8 elements 8 8", 0.025),
+    ] {
+        let coarse = two_boxes_on_a_floor(floor);
+        for (name, f) in ["w_east", "e_west"].into_iter().zip(faces) {
+            let c = face(&coarse, name);
+            assert!(f > 0.0 && ((c - f) / f).abs() < within, "{floor}, {name}: {c}, on 32 x 32 patches {f}");
+        }
+    }
+}
+
 #[test]
 fn a_box_face_gets_the_light_of_the_floor_beside_it_wherever_the_floor_elements_edges_fall() {
     // The west and east faces see the floor beside them at point-blank range. With the

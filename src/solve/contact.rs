@@ -55,8 +55,10 @@ pub enum Uncovered {
     /// No cover meets it (or covers take all of it: nothing to move the light to).
     Whole,
     /// Covers take part of it: the light goes to this convex part (`count` vertices,
-    /// counter-clockwise), whose area is `ratio` of the rectangle's.
-    Part { vertices: [(f64, f64); PART_VERTICES], count: usize, ratio: f64 },
+    /// counter-clockwise), whose area is `ratio` of the rectangle's; `free` of it is
+    /// uncovered (more than `ratio` where the free part is not convex: around a cover's
+    /// corner, or a rectangle two covers leave free on more than one side).
+    Part { vertices: [(f64, f64); PART_VERTICES], count: usize, ratio: f64, free: f64 },
 }
 
 /// The part of a rectangle its light comes from: the whole rectangle, or the part of it
@@ -84,7 +86,8 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
     }
     let mut vertices = [(0.0, 0.0); PART_VERTICES];
     vertices[..part.len].copy_from_slice(part.as_slice());
-    Uncovered::Part { vertices, count: part.len, ratio: a / whole }
+    let free = free_share(s0, s1, t0, t1, covers).max(a / whole);
+    Uncovered::Part { vertices, count: part.len, ratio: a / whole, free }
 }
 
 /// The share of the (s, t) rectangle `[s0, s1] x [t0, t1]` that `covers` leave free
@@ -241,8 +244,8 @@ mod tests {
     fn a_rectangle_an_edge_crosses_sends_its_light_from_beyond_the_edge() {
         let cover = counter_clockwise([(0.25, 0.0), (1.0, 0.0), (1.0, 1.0), (0.25, 1.0)]);
         match uncovered(0.0, 1.0, 0.0, 1.0, &[cover]) {
-            Uncovered::Part { vertices, count, ratio } => {
-                assert!((ratio - 0.25).abs() < 1e-12);
+            Uncovered::Part { vertices, count, ratio, free } => {
+                assert!((ratio - 0.25).abs() < 1e-12 && (free - 0.25).abs() < 1e-12);
                 let (cx, cy) = centroid(&vertices[..count]);
                 assert!((cx - 0.125).abs() < 1e-12 && (cy - 0.5).abs() < 1e-12);
             }
@@ -256,17 +259,20 @@ mod tests {
         // Two covers from either side: the strip between them.
         let other = counter_clockwise([(-1.0, 0.0), (0.1, 0.0), (0.1, 1.0), (-1.0, 1.0)]);
         match uncovered(0.0, 1.0, 0.0, 1.0, &[cover, other]) {
-            Uncovered::Part { vertices, count, ratio } => {
-                assert!((ratio - 0.15).abs() < 1e-12);
+            Uncovered::Part { vertices, count, ratio, free } => {
+                assert!((ratio - 0.15).abs() < 1e-12 && (free - 0.15).abs() < 1e-12);
                 let (cx, _) = centroid(&vertices[..count]);
                 assert!((cx - 0.175).abs() < 1e-12);
             }
             other => panic!("{other:?}"),
         }
-        // A cover's corner inside: the larger side beyond one of its edges.
+        // A cover's corner inside: the larger side beyond one of its edges, of a free
+        // part that is not convex.
         let corner = counter_clockwise([(0.5, 0.75), (2.0, 0.75), (2.0, 2.0), (0.5, 2.0)]);
         match uncovered(0.0, 1.0, 0.0, 1.0, &[corner]) {
-            Uncovered::Part { ratio, .. } => assert!((ratio - 0.75).abs() < 1e-12),
+            Uncovered::Part { ratio, free, .. } => {
+                assert!((ratio - 0.75).abs() < 1e-12 && (free - 0.875).abs() < 1e-12)
+            }
             other => panic!("{other:?}"),
         }
     }

@@ -187,6 +187,11 @@ const MAX_LEVEL: usize = 4;
 /// within it), so a row next to one edge of a large shooter sees fine blocks there and
 /// coarse ones across the rest.
 const NEAR: f64 = 3.0;
+/// A block of several elements whose uncovered part (`contact`) its convex cut leaves
+/// more than this share of out shoots whole, and counts `SCATTERED_SIZE` times its size
+/// for `NEAR`.
+const SCATTERED: f64 = 0.1;
+const SCATTERED_SIZE: f64 = 2.0;
 /// A tile at least this many times its diagonal from the shooter, or from a block of it,
 /// (whose polygon the tile's plane does not clip) has its form factors to it
 /// interpolated from eight exact ones: their ratios to the point-to-point form factor,
@@ -281,8 +286,10 @@ fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<Straddle> {
     out
 }
 
-/// `Receiving::polygon_of` for a block without a polygon.
+/// `Receiving::polygon_of` for a block no row of the surface refines to, and for one
+/// some row may refine to (so its children may have polygons) wholly behind the plane.
 const NO_POLYGON: u16 = u16::MAX;
+const BEHIND: u16 = u16::MAX - 1;
 
 /// One receiving surface's part of a shot.
 #[derive(Clone, Debug, Default)]
@@ -292,9 +299,10 @@ struct Receiving {
     /// Levels of the shooter's hierarchy prepared for it (1: the whole patch only).
     levels: usize,
     /// The shooter's blocks as polygons in its frame, and per block of the prepared
-    /// levels where its polygon is (`NO_POLYGON`: wholly behind the surface's plane, or
-    /// never refined to for this surface: its parent is at least `NEAR` times its size
-    /// away from the whole surface). (Kept from shot to shot: no allocation once grown.)
+    /// levels where its polygon is (`BEHIND`: wholly behind the surface's plane;
+    /// `NO_POLYGON`: never refined to for this surface: its parent is at least `NEAR`
+    /// times its size away from the whole surface). (Kept from shot to shot: no
+    /// allocation once grown.)
     polygons: Vec<Polygon>,
     polygon_of: Vec<u16>,
     /// The surfaces that may block its rays, and their shadows on its plane.
@@ -305,6 +313,8 @@ struct Receiving {
     /// The shot's ray targets as this surface's receivers aim at them: those behind its
     /// plane moved onto the part of the shooter in front (`target_in_front`).
     targets: [DVec3; 4],
+    /// Each target's share of the light the surface gets (`Shooter::aim_in_front`).
+    weights: [f64; 4],
     /// The targets and the shooter's normal in the surface's frame, to weight each ray
     /// by the light it stands for.
     targets_local: [DVec3; 4],
@@ -369,6 +379,10 @@ struct Shooter {
     level_size: [f64; MAX_LEVEL + 1],
     levels: usize,
     blocks: Vec<Block>,
+    /// Its rays aim where its light is (`samples` weighted), and surfaces lie on part of
+    /// it: surfaces that see only part of its light aim at that part (`aim_in_front`).
+    weighted: bool,
+    covered: bool,
 }
 
 impl Shooter {
@@ -383,7 +397,42 @@ impl Shooter {
             level_size: [0.0; MAX_LEVEL + 1],
             levels: 0,
             blocks: Vec::new(),
+            weighted: false,
+            covered: false,
         }
+    }
+
+    /// Ray targets and weights for a receiving surface on `plane` that this shooter lies
+    /// partly behind, or that sees it around covers: per stratum, the centroid of the
+    /// light of its finest blocks (their uncovered parts) in front of the plane, and the
+    /// stratum's share of that light. A stratum's centroid over the whole patch can lie
+    /// behind the plane or under a block that hides the rest of the stratum from it (a
+    /// face across a slot from a block saw a floor patch's light through targets under
+    /// the block: 28% dark). `None` where no light is in front.
+    fn aim_in_front(&self, plane: &Parallelogram, scale: f64, targets: &mut [DVec3; 4]) -> Option<[f64; 4]> {
+        let finest = &self.blocks[self.level_start[self.levels - 1]..self.level_start[self.levels]];
+        let (mut weight, mut moment) = ([0.0f64; 4], [DVec3::ZERO; 4]);
+        for block in finest {
+            if plane.normal.dot(block.center - plane.origin) <= 1e-6 * scale {
+                continue;
+            }
+            let q = usize::from(block.stratum);
+            let v = block.power.abs().element_sum() * block.area;
+            weight[q] += v;
+            moment[q] += v * block.center;
+        }
+        let total: f64 = weight[..self.sample_count].iter().sum();
+        if !(total > 0.0 && total.is_finite()) {
+            return None;
+        }
+        let mut weights = [0.0; 4];
+        for q in 0..self.sample_count {
+            if weight[q] > 0.0 {
+                targets[q] = moment[q] / weight[q];
+            }
+            weights[q] = weight[q] / total;
+        }
+        Some(weights)
     }
 
     /// The coarsest level whose blocks are at most 1/NEAR of `distance` (the finest
@@ -725,6 +774,8 @@ impl<'m> Solver<'m> {
             (samples, visibility::equal_weights(count), count)
         };
         (shot.samples, shot.weights, shot.sample_count) = (samples, weights, count);
+        shot.weighted = sm.has_elements && rays > 0;
+        shot.covered = !covers.is_empty();
         let (ks, kt) = visibility::strata(count, es.length() >= et.length());
         // Blocks, level by level: level l cuts the M x N elements into up to 2^l x 2^l.
         shot.blocks.clear();
@@ -771,21 +822,32 @@ impl<'m> Solver<'m> {
                         let (u, v) = (f64::from(sm.u), f64::from(sm.v));
                         let (i, j) = (f64::from(pi), f64::from(pj));
                         let (a0, a1, b0, b1) = ((i + s0) / u, (i + s1) / u, (j + t0) / v, (j + t1) / v);
-                        if let contact::Uncovered::Part { vertices, count, ratio } =
-                            contact::uncovered(a0, a1, b0, b1, covers)
-                        {
-                            for (k, &(a, b)) in vertices[..count].iter().enumerate() {
-                                block.shape[k] = sm.shape.point(a, b);
+                        let single = (i1 - i0) * (j1 - j0) == 1;
+                        match contact::uncovered(a0, a1, b0, b1, covers) {
+                            contact::Uncovered::Part { ratio, free, .. }
+                                if !single && ratio < (1.0 - SCATTERED) * free =>
+                            {
+                                // Its one convex part would move much of the light to the
+                                // wrong place (wholly behind a plane the free part is in
+                                // front of, say): it shoots from all of itself, and nearer
+                                // rows see its children, whose parts fit better.
+                                block.size *= SCATTERED_SIZE;
                             }
-                            block.shape_len = count as u8;
-                            let (ca, cb) = contact::centroid(&vertices[..count]);
-                            block.center = sm.shape.point(ca, cb);
-                            block.area = area * ratio;
-                            block.power = mean * omega / ratio;
+                            contact::Uncovered::Part { vertices, count, ratio, .. } => {
+                                for (k, &(a, b)) in vertices[..count].iter().enumerate() {
+                                    block.shape[k] = sm.shape.point(a, b);
+                                }
+                                block.shape_len = count as u8;
+                                let (ca, cb) = contact::centroid(&vertices[..count]);
+                                block.center = sm.shape.point(ca, cb);
+                                block.area = area * ratio;
+                                block.power = mean * omega / ratio;
+                            }
+                            contact::Uncovered::Whole => {}
                         }
                     }
+                    size = size.max(block.size);
                     shot.blocks.push(block);
-                    size = size.max(block_size);
                     // Its parent: the block of the level above holding its first element
                     // (the levels nest: level l's cuts are among level l + 1's); unless
                     // that is a single element, which the next level only repeats.
@@ -1409,14 +1471,25 @@ impl ReceivingContext<'_> {
         if !facing {
             return;
         }
-        let Some(whole) = Polygon::new(&info.frame, shot.blocks[0].shape(), normal, self.scale) else { return };
-        rec.polygons.push(whole);
         rec.levels = shot.level_for(box_distance(&info.bounds, &shot.bounds), shot.levels) + 1;
         // Only the blocks some row of this surface can refine to: the children of the
         // whole patch and of the blocks near the surface for their size (parents come
-        // before their children).
+        // before their children). A block behind the plane may have children in front
+        // of it: where covers cut them, their parts need not lie within its part.
         rec.polygon_of.resize(shot.level_start[rec.levels], NO_POLYGON);
-        rec.polygon_of[0] = 0;
+        let place =
+            |rec: &mut Receiving, b: usize| match Polygon::new(&info.frame, shot.blocks[b].shape(), normal, self.scale)
+            {
+                Some(poly) => {
+                    rec.polygon_of[b] = rec.polygons.len() as u16;
+                    rec.polygons.push(poly);
+                }
+                None => rec.polygon_of[b] = BEHIND,
+            };
+        place(rec, 0);
+        if rec.polygon_of[0] == BEHIND && rec.levels == 1 {
+            return;
+        }
         for b in 0..shot.level_start[rec.levels - 1] {
             let block = &shot.blocks[b];
             let near = b == 0 || NEAR * block.size > box_distance(&info.bounds, &block.bounds);
@@ -1424,10 +1497,7 @@ impl ReceivingContext<'_> {
                 continue;
             }
             for &c in &block.children[..usize::from(block.child_count)] {
-                if let Some(poly) = Polygon::new(&info.frame, shot.blocks[usize::from(c)].shape(), normal, self.scale) {
-                    rec.polygon_of[usize::from(c)] = rec.polygons.len() as u16;
-                    rec.polygons.push(poly);
-                }
+                place(rec, usize::from(c));
             }
         }
         rec.active = true;
@@ -1435,6 +1505,13 @@ impl ReceivingContext<'_> {
         let mut targets = if sm.has_elements { shot.samples } else { [shot.center; 4] };
         for target in &mut targets[..count] {
             *target = visibility::target_in_front(&sm.shape, corners, *target);
+        }
+        rec.weights = if sm.has_elements { shot.weights } else { [1.0, 0.0, 0.0, 0.0] };
+        let behind = corners.iter().any(|&c| sm.shape.normal.dot(c - sm.shape.origin) < -1e-6 * self.scale);
+        if sm.has_elements && shot.weighted && (behind || shot.covered) {
+            if let Some(weights) = shot.aim_in_front(&sm.shape, self.scale, &mut targets) {
+                rec.weights = weights;
+            }
         }
         rec.targets = targets;
         rec.targets_local = targets.map(|t| info.frame.local(t));
@@ -1595,7 +1672,7 @@ impl ShotContext<'_> {
                             self.kernel.row(poly, &x, &y, &mut f);
                         }
                         let power = shooter.blocks[0].power;
-                        let weights = self.target_weights(sm);
+                        let weights = rec.weights;
                         let mut v = [0.0; LANES];
                         if sm.has_elements && matches!(view, View::Partial(_) | View::Trace) {
                             // Each ray stands for the light of its part of the shooter: its
@@ -1893,16 +1970,6 @@ impl ShotContext<'_> {
             *f /= p;
         }
         Some(f)
-    }
-
-    /// The weights of the ray targets for a receiver of `sm` in a whole-patch shot.
-    #[inline(always)]
-    fn target_weights(&self, sm: &SurfaceMesh) -> [f64; 4] {
-        if sm.has_elements {
-            self.shooter.weights
-        } else {
-            [1.0, 0.0, 0.0, 0.0]
-        }
     }
 
     /// Per ray target, where its rays leave a receiver, relative to it in (s, t): for
