@@ -873,6 +873,19 @@ impl<'m> Solver<'m> {
             }
         }
         shot.level_start[shot.levels] = shot.blocks.len();
+        // A patch without elements that surfaces lie on: its rays aim at the centre of
+        // its uncovered part, not at points under the covers (whose rays the surface on
+        // them blocks).
+        if !shot.weighted && !covers.is_empty() {
+            let free = shot.blocks[0].center;
+            shot.center = free;
+            for sample in &mut shot.samples[..count] {
+                let (a, b) = sm.shape.coords(*sample);
+                if contact::is_covered(a, b, covers) {
+                    *sample = free;
+                }
+            }
+        }
     }
 
     /// Adds the last shot to every receiving element and patch (`shot` is its shooter;
