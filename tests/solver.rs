@@ -887,6 +887,14 @@ fn box_on_a_floor(x0: f64, x1: f64, floor: u32) -> Scene {
     ))
 }
 
+/// Surface `name`'s mean radiosity (red) in `scene` solved.
+fn face_mean(scene: &Scene, name: &str) -> f64 {
+    let mesh = Mesh::new(scene);
+    let solution = Solver::new(scene, &mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new());
+    let s = scene.surfaces.iter().position(|s| s.name == name).expect("the face");
+    mesh.surface_mean(s, &solution.radiosity).x
+}
+
 /// Two boxes on a floor of `floor` (`subdivide P P elements E E`) with a slot between
 /// them: the west box's east face and the east box's west face look at each other
 /// across it.
@@ -932,14 +940,8 @@ fn faces_across_a_slot_get_the_light_of_the_floor_between_them_however_large_its
     // floor of 32 x 32 small patches: floors of 4 x 4 and 8 x 8 patches within 2.5%; the
     // one-patch floor within 12% (measured 11%: four rays per receiver, each standing for
     // a quarter of a patch the size of the room, cannot resolve a slot's worth of it).
-    let face = |scene: &Scene, name: &str| {
-        let mesh = Mesh::new(scene);
-        let solution = Solver::new(scene, &mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new());
-        let s = scene.surfaces.iter().position(|s| s.name == name).expect("the face");
-        mesh.surface_mean(s, &solution.radiosity).x
-    };
     let fine = two_boxes_on_a_floor("subdivide 32 32 elements 2 2");
-    let faces = ["w_east", "e_west"].map(|name| face(&fine, name));
+    let faces = ["w_east", "e_west"].map(|name| face_mean(&fine, name));
     for (floor, within) in [
         ("subdivide 1 1 elements 16 16", 0.12),
         ("subdivide 4 4 elements 16 16", 0.025),
@@ -947,7 +949,7 @@ fn faces_across_a_slot_get_the_light_of_the_floor_between_them_however_large_its
     ] {
         let coarse = two_boxes_on_a_floor(floor);
         for (name, f) in ["w_east", "e_west"].into_iter().zip(faces) {
-            let c = face(&coarse, name);
+            let c = face_mean(&coarse, name);
             assert!(f > 0.0 && ((c - f) / f).abs() < within, "{floor}, {name}: {c}, on 32 x 32 patches {f}");
         }
     }
@@ -961,16 +963,10 @@ fn a_box_face_gets_the_light_of_the_floor_beside_it_wherever_the_floor_elements_
     // still be the one it gets on a floor of 64 x 64 elements, within 2.5%. (Before the
     // floor's elements sent their light from their parts beside the box, the faces were
     // up to 4.1% dark; now within 2.1%.)
-    let face = |scene: &Scene, name: &str| {
-        let mesh = Mesh::new(scene);
-        let solution = Solver::new(scene, &mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new());
-        let s = scene.surfaces.iter().position(|s| s.name == name).expect("the face");
-        mesh.surface_mean(s, &solution.radiosity).x
-    };
     for (x0, x1) in [(0.415, 0.71), (0.335, 0.585)] {
         let (coarse, fine) = (box_on_a_floor(x0, x1, 8), box_on_a_floor(x0, x1, 64));
         for name in ["west", "east"] {
-            let (c, f) = (face(&coarse, name), face(&fine, name));
+            let (c, f) = (face_mean(&coarse, name), face_mean(&fine, name));
             assert!(f > 0.0 && ((c - f) / f).abs() < 0.025, "box {x0}..{x1}, {name}: {c} on 8 x 8, {f} on 64 x 64");
         }
     }

@@ -311,7 +311,9 @@ struct Receiving {
     /// Some ray target has no shadow projection: trace its rays.
     trace: bool,
     /// The shot's ray targets as this surface's receivers aim at them: those behind its
-    /// plane moved onto the part of the shooter in front (`target_in_front`).
+    /// plane moved onto the part of the shooter in front (`target_in_front`), or for a
+    /// shooter with elements partly behind it or covered, at the light of the part in
+    /// front (`Shooter::aim_in_front`).
     targets: [DVec3; 4],
     /// Each target's share of the light the surface gets (`Shooter::aim_in_front`).
     weights: [f64; 4],
