@@ -899,10 +899,13 @@ fn face_mean(scene: &Scene, name: &str) -> f64 {
 /// them: the west box's east face and the east box's west face look at each other
 /// across it.
 fn two_boxes_on_a_floor(floor: &str) -> Scene {
-    let boxes = [("w", 0.2, 0.45, 0.25), ("e", 0.5, 0.8, 0.4)];
+    boxes_on_a_floor(&[("w", 0.2, 0.45, 0.25), ("e", 0.5, 0.8, 0.4)], (0.35, 0.65), floor)
+}
+
+/// Boxes (name, x0, x1, height) over z0..z1 on a floor of `floor` in a lit unit room.
+fn boxes_on_a_floor(boxes: &[(&str, f64, f64, f64)], (z0, z1): (f64, f64), floor: &str) -> Scene {
     let mut faces = String::new();
-    for (n, x0, x1, h) in boxes {
-        let (z0, z1) = (0.35, 0.65);
+    for &(n, x0, x1, h) in boxes {
         faces += &format!(
             "gn_model {n}_west recsurface {{{{{x0} 0 {z0}}} {{{x0} 0 {z1}}} {{{x0} {h} {z0}}}}} elements 8 8 material b\n\
              gn_model {n}_east recsurface {{{{{x1} 0 {z0}}} {{{x1} {h} {z0}}} {{{x1} 0 {z1}}}}} elements 8 8 material b\n\
@@ -927,6 +930,33 @@ fn two_boxes_on_a_floor(floor: &str) -> Scene {
          gn_camera c eye 0.5 0.5 3 lookat 0.5 0.5 0 shadows 4\n\
          gn_render c threshold 0.0001\n"
     ))
+}
+
+#[test]
+fn a_floor_element_in_a_slot_narrower_than_its_rays_spread_still_gets_light() {
+    // Boxes at x < 0.35 and x > 0.40 leave a slot a fifth of a floor element wide: all
+    // four of the element's ray origins are under a box, whose faces blocked their rays:
+    // it was 83% dark. Its rays now leave from its free part: its radiosity over its free
+    // share must be that of the slot on a floor of 40 x 40 elements (two rows of them
+    // exactly fill it), within 15% (measured +7.8%).
+    let slot = |floor: &str| boxes_on_a_floor(&[("w", 0.1, 0.35, 0.3), ("e", 0.4, 0.7, 0.3)], (0.25, 0.75), floor);
+    let receivers = |scene: &Scene| {
+        let mesh = Mesh::new(scene);
+        let solution = Solver::new(scene, &mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new());
+        (mesh, solution.receiver_radiosity)
+    };
+    // The floor's s runs along z (columns), t along x (rows).
+    let (mesh, coarse) = receivers(&slot("subdivide 1 1 elements 4 4"));
+    let floor = &mesh.surfaces[0];
+    let element = (coarse[floor.receiver(1, 1)].x + coarse[floor.receiver(2, 1)].x) / 2.0 / 0.2;
+    let (mesh, fine) = receivers(&slot("subdivide 1 1 elements 40 40"));
+    let floor = &mesh.surfaces[0];
+    let cells: Vec<f64> = (10..30).flat_map(|i| [14, 15].map(|j| fine[floor.receiver(i, j)].x)).collect();
+    let expected = cells.iter().sum::<f64>() / cells.len() as f64;
+    assert!(
+        expected > 0.0 && ((element - expected) / expected).abs() < 0.15,
+        "slot element {element}, fine {expected}"
+    );
 }
 
 #[test]

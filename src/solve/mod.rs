@@ -255,6 +255,9 @@ struct Straddle {
     free: f64,
     /// For k ray targets (index k - 1), bit q: the origin of target q's rays is covered.
     covered: [u8; 4],
+    /// A point of its free part, in the surface's (s, t): where its rays start when every
+    /// origin is covered (an element in a narrow slot between two blocks).
+    free_point: (f64, f64),
 }
 
 /// The straddling receivers of a surface of element centres (`covers` in its (s, t)).
@@ -280,7 +283,11 @@ fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<Straddle> {
                     }
                 }
             }
-            out.push(Straddle { receiver: sm.receiver(i, j) as u32 - sm.first_receiver, free, covered });
+            let free_point = match contact::uncovered(s0, s0 + w, t0, t0 + h, covers) {
+                contact::Uncovered::Part { vertices, count, .. } => contact::centroid(&vertices[..count]),
+                contact::Uncovered::Whole => (sm.receiver_s(i), sm.receiver_t(j)),
+            };
+            out.push(Straddle { receiver: sm.receiver(i, j) as u32 - sm.first_receiver, free, covered, free_point });
         }
     }
     out
@@ -1614,6 +1621,11 @@ impl ShotContext<'_> {
             };
             // Per row: the visibility of each lane's rays, per target (stratum).
             let mut vis = [[[1.0f64; LANES]; 4]; LANES];
+            let list = match view {
+                View::Partial(k) if k <= MAX_TILE_SHADOWS => Some(Vec16::Some(&buffer[..k])),
+                View::Partial(_) => Some(Vec16::All),
+                _ => None,
+            };
             match view {
                 View::Clear => {}
                 View::Blocked => {
@@ -1621,10 +1633,7 @@ impl ShotContext<'_> {
                         *row = [[0.0; LANES]; 4];
                     }
                 }
-                View::Partial(k) => {
-                    let list = if k <= MAX_TILE_SHADOWS { Vec16::Some(&buffer[..k]) } else { Vec16::All };
-                    self.shade(sm, &tile, shadows, list, &mut vis);
-                }
+                View::Partial(_) => self.shade(sm, &tile, shadows, list.unwrap_or(Vec16::All), &mut vis),
                 View::Trace => self.trace(sm, &tile, candidates, &rec.targets, &mut vis, &mut cache),
             }
             // Receivers whose elements a cover's edge crosses: light on their free share,
@@ -1633,7 +1642,7 @@ impl ShotContext<'_> {
             let straddled = !self.coarse
                 && !info.straddles.is_empty()
                 && !matches!(view, View::Blocked)
-                && self.straddle(info, band, &tile, cols, &mut vis, &mut free);
+                && self.straddle(info, band, &tile, cols, shadows, list, &mut vis, &mut free);
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
@@ -1823,12 +1832,15 @@ impl ShotContext<'_> {
     /// is covered replaced by the mean of those whose origins are not. Whether there
     /// were any.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn straddle(
         &self,
         info: &SurfaceInfo,
         band: &Band,
         tile: &Tile,
         cols: u32,
+        shadows: &[Shadow],
+        list: Option<Vec16>,
         vis: &mut [[[f64; LANES]; 4]; LANES],
         free: &mut [[f64; LANES]; LANES],
     ) -> bool {
@@ -1854,6 +1866,24 @@ impl ShotContext<'_> {
                         if covered & (1 << q) != 0 {
                             target[l] = sum / f64::from(seen);
                         }
+                    }
+                } else if seen == 0 {
+                    // Every origin is under a cover, whose surface blocks its rays: the
+                    // rays start from a point of the free part instead (tested against
+                    // the tile's shadows; traced tiles keep the origins' answer).
+                    let (s, t) = st.free_point;
+                    for (q, target) in vr.iter_mut().enumerate().take(count) {
+                        let blocked = match list {
+                            Some(Vec16::Some(ix)) => ix.iter().any(|&k| {
+                                let sh = &shadows[usize::from(k)];
+                                usize::from(sh.target) == q && sh.contains(s, t)
+                            }),
+                            Some(Vec16::All) => {
+                                shadows.iter().any(|sh| usize::from(sh.target) == q && sh.contains(s, t))
+                            }
+                            None => continue,
+                        };
+                        target[l] = if blocked { 0.0 } else { 1.0 };
                     }
                 }
             }
