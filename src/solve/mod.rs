@@ -1621,11 +1621,6 @@ impl ShotContext<'_> {
             };
             // Per row: the visibility of each lane's rays, per target (stratum).
             let mut vis = [[[1.0f64; LANES]; 4]; LANES];
-            let list = match view {
-                View::Partial(k) if k <= MAX_TILE_SHADOWS => Some(Vec16::Some(&buffer[..k])),
-                View::Partial(_) => Some(Vec16::All),
-                _ => None,
-            };
             match view {
                 View::Clear => {}
                 View::Blocked => {
@@ -1633,7 +1628,10 @@ impl ShotContext<'_> {
                         *row = [[0.0; LANES]; 4];
                     }
                 }
-                View::Partial(_) => self.shade(sm, &tile, shadows, list.unwrap_or(Vec16::All), &mut vis),
+                View::Partial(k) => {
+                    let list = if k <= MAX_TILE_SHADOWS { Vec16::Some(&buffer[..k]) } else { Vec16::All };
+                    self.shade(sm, &tile, shadows, list, &mut vis);
+                }
                 View::Trace => self.trace(sm, &tile, candidates, &rec.targets, &mut vis, &mut cache),
             }
             // Receivers whose elements a cover's edge crosses: light on their free share,
@@ -1642,7 +1640,7 @@ impl ShotContext<'_> {
             let straddled = !self.coarse
                 && !info.straddles.is_empty()
                 && !matches!(view, View::Blocked)
-                && self.straddle(info, band, &tile, cols, shadows, list, &mut vis, &mut free);
+                && self.straddle(info, band, &tile, cols, &mut vis, &mut free);
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
@@ -1829,18 +1827,16 @@ impl ShotContext<'_> {
 
     /// For the receivers of `tile` whose elements a cover's edge crosses (`info.straddles`):
     /// their free share into `free`, and the visibility of each target whose ray origin
-    /// is covered replaced by the mean of those whose origins are not. Whether there
-    /// were any.
+    /// is covered replaced by the mean of those whose origins are not, or where none is,
+    /// by the rays from a point of the free part (against the surface's shadows; where
+    /// its rays are traced, the origins' answer stands). Whether there were any.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn straddle(
         &self,
         info: &SurfaceInfo,
         band: &Band,
         tile: &Tile,
         cols: u32,
-        shadows: &[Shadow],
-        list: Option<Vec16>,
         vis: &mut [[[f64; LANES]; 4]; LANES],
         free: &mut [[f64; LANES]; LANES],
     ) -> bool {
@@ -1869,21 +1865,17 @@ impl ShotContext<'_> {
                     }
                 } else if seen == 0 {
                     // Every origin is under a cover, whose surface blocks its rays: the
-                    // rays start from a point of the free part instead (tested against
-                    // the tile's shadows; traced tiles keep the origins' answer).
-                    let (s, t) = st.free_point;
-                    for (q, target) in vr.iter_mut().enumerate().take(count) {
-                        let blocked = match list {
-                            Some(Vec16::Some(ix)) => ix.iter().any(|&k| {
-                                let sh = &shadows[usize::from(k)];
-                                usize::from(sh.target) == q && sh.contains(s, t)
-                            }),
-                            Some(Vec16::All) => {
-                                shadows.iter().any(|sh| usize::from(sh.target) == q && sh.contains(s, t))
-                            }
-                            None => continue,
-                        };
-                        target[l] = if blocked { 0.0 } else { 1.0 };
+                    // rays start from a point of the free part instead, tested against
+                    // all the surface's shadows (the point may lie outside the tile's
+                    // origins; a surface whose rays are traced keeps the origins' answer).
+                    let rec = &self.receiving[band.surface as usize];
+                    if !rec.trace {
+                        let (s, t) = st.free_point;
+                        let shadows = &rec.shadows;
+                        for (q, target) in vr.iter_mut().enumerate().take(count) {
+                            let blocked = shadows.iter().any(|sh| usize::from(sh.target) == q && sh.contains(s, t));
+                            target[l] = if blocked { 0.0 } else { 1.0 };
+                        }
                     }
                 }
             }
