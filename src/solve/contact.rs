@@ -70,9 +70,11 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
     let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
     let whole = area(&rect);
     let mut part = Poly::from(&rect);
-    let mut cut = false;
+    let (mut cut, mut covered) = (false, 0.0);
     for quad in covers {
-        if covered_area(&rect, quad) <= 1e-12 * whole {
+        let c = covered_area(&rect, quad);
+        covered += c;
+        if c <= 1e-12 * whole {
             continue;
         }
         cut = true;
@@ -86,7 +88,8 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
     }
     let mut vertices = [(0.0, 0.0); PART_VERTICES];
     vertices[..part.len].copy_from_slice(part.as_slice());
-    let free = free_share(s0, s1, t0, t1, covers).max(a / whole);
+    // As `free_share`, from the covered areas already found.
+    let free = (1.0 - covered / whole).max(0.0).max(a / whole);
     Uncovered::Part { vertices, count: part.len, ratio: a / whole, free }
 }
 

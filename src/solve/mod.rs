@@ -422,7 +422,7 @@ impl Shooter {
         let finest = &self.blocks[self.level_start[self.levels - 1]..self.level_start[self.levels]];
         let (mut weight, mut moment) = ([0.0f64; 4], [DVec3::ZERO; 4]);
         for block in finest {
-            if plane.normal.dot(block.center - plane.origin) <= 1e-6 * scale {
+            if plane.distance(block.center) <= 1e-6 * scale {
                 continue;
             }
             let q = usize::from(block.stratum);
@@ -1529,7 +1529,7 @@ impl ReceivingContext<'_> {
             *target = visibility::target_in_front(&sm.shape, corners, *target);
         }
         rec.weights = if sm.has_elements { shot.weights } else { [1.0, 0.0, 0.0, 0.0] };
-        let behind = corners.iter().any(|&c| sm.shape.normal.dot(c - sm.shape.origin) < -1e-6 * self.scale);
+        let behind = corners.iter().any(|&c| sm.shape.distance(c) < -1e-6 * self.scale);
         if sm.has_elements && shot.weighted && (behind || shot.covered) {
             if let Some(weights) = shot.aim_in_front(&sm.shape, self.scale, &mut targets) {
                 rec.weights = weights;
