@@ -13,6 +13,7 @@
 //!     cargo bench --bench gems -- frames --runs 25  # ... to a per cent or two (7 minutes)
 //!     cargo bench --bench gems -- memory          # peak memory per element, 100k elements
 //!     cargo bench --bench gems -- reference       # recompute the fine reference (40 min)
+//!     cargo bench --bench gems -- map A.gn B.gn floor  # where two solves differ, element by element
 //!
 //! Accuracy is measured against the fine reference, `scenes/gems-room-100k.reference.json`:
 //! per surface, the area-weighted mean radiosity (mean of R, G, B); the figure is the
@@ -546,6 +547,13 @@ fn bench() {
         }
         return;
     }
+    if let Some(i) = args.iter().position(|a| a == "map") {
+        match (args.get(i + 1), args.get(i + 2), args.get(i + 3)) {
+            (Some(a), Some(b), Some(surface)) => map(a, b, surface),
+            _ => println!("usage: map A.gn B.gn SURFACE"),
+        }
+        return;
+    }
     if run("frames") {
         frames(runs);
     }
@@ -576,4 +584,49 @@ fn file(path: &str, runs: usize, reference: &Option<HashMap<String, f64>>) {
             println!("    {name:12} {m:.5} reference {r:.5} {:+.2}%", 100.0 * (m - r) / r);
         }
     }
+}
+
+/// `map A.gn B.gn SURFACE`: where two solves of the same geometry differ on a surface
+/// (session 6 found the 2k room's floor error this way, at the blocks' edges). Per
+/// element of A (rows along P0->P2, top row last), its radiosity less the mean of B's
+/// elements whose centres it holds, in per cent of B's surface mean; then B's means.
+fn map(a: &str, b: &str, name: &str) {
+    let solve_one = |path: &str| {
+        let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+        let scene = scene_from(&src);
+        let mesh = Mesh::new(&scene);
+        let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+        let k = scene.surfaces.iter().position(|s| s.name == name).unwrap_or_else(|| panic!("{path}: no {name}"));
+        let sm = mesh.surfaces[k].clone();
+        let (cols, rows) = sm.receiver_grid();
+        let grid: Vec<f64> = (0..rows)
+            .flat_map(|j| (0..cols).map(move |i| (i, j)))
+            .map(|(i, j)| solution.receiver_radiosity[sm.receiver(i, j)].element_sum() / 3.0)
+            .collect();
+        (cols, rows, grid)
+    };
+    let (ac, ar, av) = solve_one(a);
+    let (bc, br, bv) = solve_one(b);
+    let (mut sum, mut count) = (vec![0.0; av.len()], vec![0.0; av.len()]);
+    for j in 0..br {
+        for i in 0..bc {
+            let (s, t) = ((f64::from(i) + 0.5) / f64::from(bc), (f64::from(j) + 0.5) / f64::from(br));
+            let (ci, cj) = (((s * f64::from(ac)) as u32).min(ac - 1), ((t * f64::from(ar)) as u32).min(ar - 1));
+            sum[(cj * ac + ci) as usize] += bv[(j * bc + i) as usize];
+            count[(cj * ac + ci) as usize] += 1.0;
+        }
+    }
+    let b_means: Vec<f64> = sum.iter().zip(&count).map(|(s, n)| s / n).collect();
+    let b_mean = bv.iter().sum::<f64>() / bv.len() as f64;
+    println!("{name}: {a} less {b}, per cent of {b}'s mean {b_mean:.5}");
+    let rows = |cell: &dyn Fn(usize) -> String| {
+        for j in (0..ar).rev() {
+            println!("{}", (0..ac).map(|i| cell((j * ac + i) as usize)).collect::<String>());
+        }
+    };
+    rows(&|k| format!("{:+6.1}", 100.0 * (av[k] - b_means[k]) / b_mean));
+    println!("{b}, per element of {a}:");
+    rows(&|k| format!("{:6.3}", b_means[k]));
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    println!("means: {a} {:.5}, {b} resampled {:.5}", mean(&av), mean(&b_means));
 }

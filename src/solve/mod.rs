@@ -209,13 +209,16 @@ const MAX_TILE_SHADOWS: usize = 64;
 /// whose detail within a patch no longer shows, and such a shot costs four receivers a
 /// patch, not its elements. Only where patches hold
 /// several elements (`COARSE_ELEMENTS` on average: else a shot costs little more) and
-/// are many (`COARSE_PATCHES`: few patches are too large to stand for their elements).
+/// are many (`COARSE_PATCHES`: few patches are too large to stand for their elements;
+/// at 104, the 2k room's, coarse shots take a quarter off its solve and move no
+/// surface's mean by more than 0.2%).
 const COARSE_BELOW: f64 = 0.02;
 /// A coarse shot splits a patch in two along a side of at least this many elements
-/// (below, a coarse receiver per quarter would cost too near a whole shot).
-const COARSE_SPLIT: u32 = 6;
+/// (below, a coarse receiver per quarter would cost too near a whole shot; at 6, a
+/// block's face of one patch of 5 x 5 elements was one receiver, and off by 2.8%).
+const COARSE_SPLIT: u32 = 5;
 const COARSE_ELEMENTS: usize = 8;
-const COARSE_PATCHES: usize = 200;
+const COARSE_PATCHES: usize = 100;
 
 /// A band of up to `BAND_ROWS` receiver rows of one surface: receivers
 /// `start .. start + rows * cols`, contiguous in receiver order.
