@@ -887,6 +887,20 @@ fn box_on_a_floor(x0: f64, x1: f64, floor: u32) -> Scene {
     ))
 }
 
+#[test]
+fn a_floor_around_a_box_keeps_its_light_wherever_its_elements_edges_fall() {
+    // Floor elements across the box's edges took their form factors at their centres,
+    // under the box and behind the planes of the faces that light their free parts; and
+    // those around a corner of the box sent the light of both arms of their L from one:
+    // the floor of 8 x 8 elements was 0.78% darker than one of 64 x 64 (box 0.415 to
+    // 0.71). Now within 0.3% (measured -0.12% and -0.07%).
+    for (x0, x1) in [(0.415, 0.71), (0.335, 0.585)] {
+        let (coarse, fine) = (box_on_a_floor(x0, x1, 8), box_on_a_floor(x0, x1, 64));
+        let (c, f) = (face_mean(&coarse, "floor"), face_mean(&fine, "floor"));
+        assert!(f > 0.0 && ((c - f) / f).abs() < 0.003, "box {x0}..{x1}: floor {c} on 8 x 8, {f} on 64 x 64");
+    }
+}
+
 /// Surface `name`'s mean radiosity (red) in `scene` solved.
 fn face_mean(scene: &Scene, name: &str) -> f64 {
     let mesh = Mesh::new(scene);

@@ -93,6 +93,174 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
     Uncovered::Part { vertices, count: part.len, ratio: a / whole, free }
 }
 
+/// As [`uncovered`], but where one cover takes a corner of the rectangle (its free part
+/// an L, which no convex cut holds: the cut kept one arm and sent the other's light from
+/// it, beside the face the arm runs along) the part is the whole L, as one polygon of up
+/// to [`PART_VERTICES`] vertices (not convex: point-to-polygon form factors do not need
+/// it), with `ratio` its share.
+pub fn uncovered_exact(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncovered {
+    let cut = uncovered(s0, s1, t0, t1, covers);
+    let Uncovered::Part { ratio, free, .. } = cut else { return cut };
+    let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
+    let whole = area(&rect);
+    let mut meeting = covers.iter().filter(|q| covered_area(&rect, q) > 1e-12 * whole);
+    let (Some(quad), None) = (meeting.next(), meeting.next()) else { return cut };
+    if ratio >= free - 1e-9 {
+        return cut;
+    }
+    // The rectangle beyond the cover's edge k and inside those before it, for each k.
+    let mut pieces = [(Poly::default(), 0usize); 4];
+    let mut count = 0;
+    let mut inside = Poly::from(&rect);
+    for k in 0..4 {
+        let (a, b) = (quad[k], quad[(k + 1) % 4]);
+        let beyond = clip_half(inside.as_slice(), (b, a));
+        if area(beyond.as_slice()) > 1e-12 * whole {
+            pieces[count] = (beyond, k);
+            count += 1;
+        }
+        inside = clip_half(inside.as_slice(), (a, b));
+        if inside.len == 0 {
+            break;
+        }
+    }
+    // Each piece lies beyond the line of its edge, the later ones inside it: from the
+    // last, each earlier piece joins the union along its line.
+    let Some(((last, _), earlier)) = pieces[..count].split_last() else { return cut };
+    let size = s1 - s0 + t1 - t0;
+    let mut l = *last;
+    for (piece, k) in earlier.iter().rev() {
+        let line = (quad[*k], quad[(*k + 1) % 4]);
+        let Some(joined) = merge_along(piece, &l, line, size) else { return cut };
+        l = joined;
+    }
+    let a = area(l.as_slice());
+    if l.len > PART_VERTICES || (a - free * whole).abs() > 1e-9 * whole {
+        return cut;
+    }
+    let mut vertices = [(0.0, 0.0); PART_VERTICES];
+    vertices[..l.len].copy_from_slice(l.as_slice());
+    Uncovered::Part { vertices, count: l.len, ratio: a / whole, free }
+}
+
+/// The union of convex, counter-clockwise `a` and `b`, which lie on either side of
+/// `line` and touch along it (`b`'s edge on it within `a`'s), as one counter-clockwise
+/// polygon without repeated or collinear vertices; `size` the scale of lengths.
+fn merge_along(a: &Poly, b: &Poly, (p, q): ((f64, f64), (f64, f64)), size: f64) -> Option<Poly> {
+    let (dx, dy) = (q.0 - p.0, q.1 - p.1);
+    let norm = (dx * dx + dy * dy).sqrt();
+    let on = |v: (f64, f64)| ((dx * (v.1 - p.1) - dy * (v.0 - p.0)) / norm).abs() <= 1e-9 * size;
+    let edge_on = |poly: &Poly| (0..poly.len).find(|&i| on(poly.v[i]) && on(poly.v[(i + 1) % poly.len]));
+    let (ia, ib) = (edge_on(a)?, edge_on(b)?);
+    let mut joined = [(0.0, 0.0); 2 * POLY];
+    let mut n = 0;
+    for k in 0..a.len {
+        joined[n] = a.v[(ia + 1 + k) % a.len];
+        n += 1;
+    }
+    for k in 0..b.len {
+        joined[n] = b.v[(ib + 1 + k) % b.len];
+        n += 1;
+    }
+    // Drop repeated vertices, then those on the line through their neighbours.
+    let mut out = Poly::default();
+    let mut kept = [(0.0, 0.0); 2 * POLY];
+    let mut m = 0;
+    for &v in &joined[..n] {
+        let same = |w: (f64, f64)| (v.0 - w.0).abs() <= 1e-12 * size && (v.1 - w.1).abs() <= 1e-12 * size;
+        if m == 0 || !same(kept[m - 1]) {
+            kept[m] = v;
+            m += 1;
+        }
+    }
+    while m > 1
+        && (kept[0].0 - kept[m - 1].0).abs() <= 1e-12 * size
+        && (kept[0].1 - kept[m - 1].1).abs() <= 1e-12 * size
+    {
+        m -= 1;
+    }
+    for i in 0..m {
+        let (u, v, w) = (kept[(i + m - 1) % m], kept[i], kept[(i + 1) % m]);
+        let cross = (v.0 - u.0) * (w.1 - v.1) - (v.1 - u.1) * (w.0 - v.0);
+        if cross.abs() > 1e-12 * size * size {
+            if out.len == POLY {
+                return None;
+            }
+            out.v[out.len] = v;
+            out.len += 1;
+        }
+    }
+    (out.len >= 3).then_some(out)
+}
+
+/// The most pieces [`free_pieces`] returns.
+pub const FREE_PIECES: usize = 3;
+
+/// A convex piece of a free part: its centroid (s, t) and its share of the free area.
+pub type Piece = ((f64, f64), f64);
+
+/// What `covers` leave free of the (s, t) rectangle `[s0, s1] x [t0, t1]`, as up to
+/// [`FREE_PIECES`] convex pieces: each piece's centroid and its share of the free area
+/// (the shares sum to 1; pieces under a twentieth of it are left out). Around a cover's
+/// corner the free part is an L, which no one point stands for: the arm beside one face
+/// sees that face at point-blank range, the other does not. Each cover splits every
+/// piece into its parts beyond each of the cover's edges and inside the edges before
+/// (disjoint, convex, their union the piece less the cover). Empty where next to
+/// nothing is free.
+pub fn free_pieces(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> ([Piece; FREE_PIECES], usize) {
+    const MOST: usize = 16;
+    let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
+    let whole = area(&rect);
+    let mut pieces = [Poly::default(); MOST];
+    let mut count = 1;
+    pieces[0] = Poly::from(&rect);
+    for quad in covers {
+        if covered_area(&rect, quad) <= 1e-12 * whole {
+            continue;
+        }
+        let mut next = [Poly::default(); MOST];
+        let mut n = 0;
+        for piece in &pieces[..count] {
+            let mut inside = *piece;
+            for k in 0..4 {
+                if inside.len == 0 {
+                    break;
+                }
+                let (a, b) = (quad[k], quad[(k + 1) % 4]);
+                let beyond = clip_half(inside.as_slice(), (b, a));
+                if area(beyond.as_slice()) > 1e-12 * whole && n < MOST {
+                    next[n] = beyond;
+                    n += 1;
+                }
+                inside = clip_half(inside.as_slice(), (a, b));
+            }
+        }
+        pieces = next;
+        count = n;
+    }
+    let mut sized = [((0.0, 0.0), 0.0); MOST];
+    for (slot, piece) in sized.iter_mut().zip(&pieces[..count]) {
+        *slot = (centroid(piece.as_slice()), area(piece.as_slice()));
+    }
+    let sized = &mut sized[..count];
+    sized.sort_unstable_by(|a, b| b.1.total_cmp(&a.1));
+    let free: f64 = sized.iter().map(|p| p.1).sum();
+    let mut out = [((0.0, 0.0), 0.0); FREE_PIECES];
+    if free <= 1e-9 * whole {
+        return (out, 0);
+    }
+    let mut n = 0;
+    for &piece in sized.iter().take(FREE_PIECES).filter(|p| p.1 >= 0.05 * free) {
+        out[n] = piece;
+        n += 1;
+    }
+    let kept: f64 = out[..n].iter().map(|p| p.1).sum();
+    for piece in &mut out[..n] {
+        piece.1 /= kept;
+    }
+    (out, n)
+}
+
 /// The share of the (s, t) rectangle `[s0, s1] x [t0, t1]` that `covers` leave free
 /// (covers taken not to overlap one another, as solid blocks' bottoms do not).
 pub fn free_share(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> f64 {
@@ -278,5 +446,63 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn a_rectangle_a_covers_corner_takes_a_corner_of_sends_its_light_from_the_whole_l() {
+        // The unit square less its upper right quarter: the L of six vertices, area 3/4
+        // (the convex cut kept half of the square).
+        let corner = counter_clockwise([(0.5, 0.5), (2.0, 0.5), (2.0, 2.0), (0.5, 2.0)]);
+        match uncovered_exact(0.0, 1.0, 0.0, 1.0, &[corner]) {
+            Uncovered::Part { vertices, count, ratio, free } => {
+                assert_eq!(count, 6);
+                assert!((ratio - 0.75).abs() < 1e-12 && (free - 0.75).abs() < 1e-12);
+                assert!((signed_area(&vertices[..count]) - 0.75).abs() < 1e-12, "counter-clockwise");
+                let (cs, ct) = centroid(&vertices[..count]);
+                assert!((cs - 5.0 / 12.0).abs() < 1e-12 && (ct - 5.0 / 12.0).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+        // Rotated, its corner inside: still the whole free part.
+        let diamond = counter_clockwise([(0.6, 0.2), (1.4, 0.6), (1.0, 1.4), (0.2, 1.0)]);
+        let free = free_share(0.0, 1.0, 0.0, 1.0, &[diamond]);
+        match uncovered_exact(0.0, 1.0, 0.0, 1.0, &[diamond]) {
+            Uncovered::Part { vertices, count, ratio, .. } => {
+                assert!((ratio - free).abs() < 1e-12 && (area(&vertices[..count]) - free).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+        // An edge across: the same cut as `uncovered`.
+        let edge = counter_clockwise([(0.25, 0.0), (1.0, 0.0), (1.0, 1.0), (0.25, 1.0)]);
+        assert_eq!(uncovered_exact(0.0, 1.0, 0.0, 1.0, &[edge]), uncovered(0.0, 1.0, 0.0, 1.0, &[edge]));
+    }
+
+    #[test]
+    fn the_free_part_around_a_covers_corner_comes_in_pieces_off_each_of_its_edges() {
+        // The unit square less its upper right quarter: an L of area 3/4, whose pieces'
+        // shares and area-weighted centroid must be the L's (5/12 each way).
+        let corner = counter_clockwise([(0.5, 0.5), (2.0, 0.5), (2.0, 2.0), (0.5, 2.0)]);
+        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[corner]);
+        assert_eq!(n, 2);
+        let shares: f64 = pieces[..n].iter().map(|p| p.1).sum();
+        let cs: f64 = pieces[..n].iter().map(|((s, _), w)| s * w).sum();
+        let ct: f64 = pieces[..n].iter().map(|((_, t), w)| t * w).sum();
+        assert!((shares - 1.0).abs() < 1e-12 && (cs - 5.0 / 12.0).abs() < 1e-12 && (ct - 5.0 / 12.0).abs() < 1e-12);
+        for ((s, t), _) in &pieces[..n] {
+            assert!(!is_covered(*s, *t, &[corner]));
+        }
+        // An edge across: one piece, the free strip.
+        let edge = counter_clockwise([(0.25, 0.0), (1.0, 0.0), (1.0, 1.0), (0.25, 1.0)]);
+        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[edge]);
+        assert_eq!(n, 1);
+        assert!((pieces[0].0 .0 - 0.125).abs() < 1e-12 && (pieces[0].0 .1 - 0.5).abs() < 1e-12);
+        assert!((pieces[0].1 - 1.0).abs() < 1e-12);
+        // A slot between two covers: the strip between them.
+        let other = counter_clockwise([(-1.0, 0.0), (0.1, 0.0), (0.1, 1.0), (-1.0, 1.0)]);
+        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[edge, other]);
+        assert_eq!(n, 1);
+        assert!((pieces[0].0 .0 - 0.175).abs() < 1e-12);
+        // Wholly covered: none.
+        assert_eq!(free_pieces(0.3, 0.9, 0.0, 1.0, &[edge]).1, 0);
     }
 }

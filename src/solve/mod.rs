@@ -261,7 +261,14 @@ struct Straddle {
     /// A point of its free part, in the surface's (s, t): where its rays start when every
     /// origin is covered (an element in a narrow slot between two blocks).
     free_point: (f64, f64),
+    /// Where its form factors are taken: the centroids (s, t) of the convex pieces of its
+    /// free part, with their shares of it (`contact::free_pieces`).
+    pieces: [contact::Piece; contact::FREE_PIECES],
+    piece_count: u8,
 }
+
+/// `pieces_of` for a receiver that straddles no cover's edge.
+const NO_STRADDLE: u32 = u32::MAX;
 
 /// The straddling receivers of a surface of element centres (`covers` in its (s, t)).
 fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<Straddle> {
@@ -290,7 +297,12 @@ fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<Straddle> {
                 contact::Uncovered::Part { vertices, count, .. } => contact::centroid(&vertices[..count]),
                 contact::Uncovered::Whole => (sm.receiver_s(i), sm.receiver_t(j)),
             };
-            out.push(Straddle { receiver: sm.receiver(i, j) as u32 - sm.first_receiver, free, covered, free_point });
+            let (mut pieces, mut piece_count) = contact::free_pieces(s0, s0 + w, t0, t0 + h, covers);
+            if piece_count == 0 {
+                (pieces[0], piece_count) = ((free_point, 1.0), 1);
+            }
+            let receiver = sm.receiver(i, j) as u32 - sm.first_receiver;
+            out.push(Straddle { receiver, free, covered, free_point, pieces, piece_count: piece_count as u8 });
         }
     }
     out
@@ -835,7 +847,8 @@ impl<'m> Solver<'m> {
                         let (i, j) = (f64::from(pi), f64::from(pj));
                         let (a0, a1, b0, b1) = ((i + s0) / u, (i + s1) / u, (j + t0) / v, (j + t1) / v);
                         let single = (i1 - i0) * (j1 - j0) == 1;
-                        match contact::uncovered(a0, a1, b0, b1, covers) {
+                        let part = if sm.has_elements { contact::uncovered_exact } else { contact::uncovered };
+                        match part(a0, a1, b0, b1, covers) {
                             contact::Uncovered::Part { ratio, free, .. }
                                 if !single && ratio < (1.0 - SCATTERED) * free =>
                             {
@@ -1639,11 +1652,13 @@ impl ShotContext<'_> {
             }
             // Receivers whose elements a cover's edge crosses: light on their free share,
             // seen from their rays' origins outside the covers.
+            // (`pieces_of`: which straddle each receiver of the tile is, if one.)
             let mut free = [[1.0f64; LANES]; LANES];
+            let mut pieces_of = [[NO_STRADDLE; LANES]; LANES];
             let straddled = !self.coarse
                 && !info.straddles.is_empty()
                 && !matches!(view, View::Blocked)
-                && self.straddle(info, band, &tile, cols, &mut vis, &mut free);
+                && self.straddle(info, band, &tile, cols, &mut vis, &mut free, &mut pieces_of);
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
@@ -1669,6 +1684,123 @@ impl ShotContext<'_> {
                 self.split_blocks(sm, info, &tile, &ss, rec, tile_blocks)
             };
             let (t_lo, t_hi) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow.max(2) - 1));
+            // The light a row's receivers at local (x, y) get (before their free shares),
+            // `row_box` holding them, `t` the row's, `vr` its visibility.
+            let row_light = |x: &[f64; LANES], y: &[f64; LANES], row_box: &Aabb, t: f64, vr: &[[f64; LANES]; 4]| {
+                let mut delta = [[0.0f64; LANES]; 3];
+                let level = if far { 0 } else { shooter.level_for(box_distance(row_box, &shooter.bounds), rec.levels) };
+                let mut f = [0.0; LANES];
+                if level == 0 {
+                    if let Some(f8) = &nodes {
+                        let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
+                        let ratio = interpolate(&serendipity_basis(&xi, eta), f8);
+                        let point = point_form_factor(&rec.point, x, y);
+                        for l in 0..LANES {
+                            f[l] = ratio[l] * point[l];
+                        }
+                    } else if let Some(poly) = rec.polygon(0) {
+                        self.kernel.row(poly, x, y, &mut f);
+                    }
+                    let power = shooter.blocks[0].power;
+                    let weights = rec.weights;
+                    let mut v = [0.0; LANES];
+                    if sm.has_elements && matches!(view, View::Partial(_) | View::Trace) {
+                        // Each ray stands for the light of its part of the shooter: its
+                        // weight times its point-to-point form factor, cos cos / r^2
+                        // (Wallace, Elmquist and Haines 1989). Light from a shooter seen
+                        // at a grazing angle comes mostly from its parts far from the
+                        // receiving plane; equal weights would let the rest decide.
+                        let ns = rec.shooter_normal;
+                        let (mut num, mut den, mut plain) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+                        for (k, q) in rec.targets_local.iter().enumerate() {
+                            for l in 0..LANES {
+                                let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z);
+                                let r2 = dx * dx + dy * dy + dz * dz;
+                                let cs = -(dx * ns.x + dy * ns.y + dz * ns.z);
+                                let a = weights[k] * dz.max(0.0) * cs.max(0.0) / (r2 * r2);
+                                num[l] += a * vr[k][l];
+                                den[l] += a;
+                                plain[l] += weights[k] * vr[k][l];
+                            }
+                        }
+                        for l in 0..LANES {
+                            // (A target at the receiver itself, in scenes whose surfaces
+                            // cross, would weigh infinitely: fall back to the weights.)
+                            let weighted = num[l] / den[l];
+                            v[l] = if den[l] > 0.0 && weighted.is_finite() { weighted } else { plain[l] };
+                        }
+                    } else {
+                        for l in 0..LANES {
+                            v[l] = weights[0] * vr[0][l]
+                                + weights[1] * vr[1][l]
+                                + weights[2] * vr[2][l]
+                                + weights[3] * vr[3][l];
+                        }
+                    }
+                    for l in 0..LANES {
+                        let v = v[l];
+                        let fv = f[l] * v;
+                        delta[0][l] = power.x * fv;
+                        delta[1][l] = power.y * fv;
+                        delta[2][l] = power.z * fv;
+                    }
+                } else {
+                    // The tile's interpolated blocks, then depth first from its other
+                    // blocks (or the whole patch's children): a block at least NEAR
+                    // times its size from the row shoots whole, a nearer one as its
+                    // children (prepared for this surface: it is nearer still to it).
+                    let stratum_of = |block: &Block| if sm.has_elements { usize::from(block.stratum) } else { 0 };
+                    let mut stack = [0u16; 4 * MAX_LEVEL + MAX_TILE_BLOCKS];
+                    let mut top = 0;
+                    if let Some((interpolated, refined)) = split {
+                        let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
+                        let basis = serendipity_basis(&xi, eta);
+                        for ib in &tile_blocks.interpolated[..interpolated] {
+                            let block = &shooter.blocks[usize::from(ib.block)];
+                            let point = point_form_factor(&ib.point, x, y);
+                            let vs = &vr[stratum_of(block)];
+                            let ratio = interpolate(&basis, &ib.nodes);
+                            for l in 0..LANES {
+                                let fv = ratio[l] * point[l] * vs[l];
+                                delta[0][l] += block.power.x * fv;
+                                delta[1][l] += block.power.y * fv;
+                                delta[2][l] += block.power.z * fv;
+                            }
+                        }
+                        stack[..refined].copy_from_slice(&tile_blocks.refined[..refined]);
+                        top = refined;
+                    } else {
+                        let root = &shooter.blocks[0];
+                        stack[..usize::from(root.child_count)]
+                            .copy_from_slice(&root.children[..usize::from(root.child_count)]);
+                        top += usize::from(root.child_count);
+                    }
+                    while top > 0 {
+                        top -= 1;
+                        let b = usize::from(stack[top]);
+                        let block = &shooter.blocks[b];
+                        let children = usize::from(block.child_count);
+                        if children > 0
+                            && usize::from(block.level) + 1 < rec.levels
+                            && NEAR * block.size > box_distance(row_box, &block.bounds)
+                        {
+                            stack[top..top + children].copy_from_slice(&block.children[..children]);
+                            top += children;
+                            continue;
+                        }
+                        let Some(poly) = rec.polygon(b) else { continue };
+                        self.kernel.row(poly, x, y, &mut f);
+                        let vs = &vr[stratum_of(block)];
+                        for l in 0..LANES {
+                            let fv = f[l] * vs[l];
+                            delta[0][l] += block.power.x * fv;
+                            delta[1][l] += block.power.y * fv;
+                            delta[2][l] += block.power.z * fv;
+                        }
+                    }
+                }
+                delta
+            };
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
                 let row = r * cols_us + col0 as usize;
                 let mut delta = [[0.0f64; LANES]; 3];
@@ -1682,115 +1814,35 @@ impl ShotContext<'_> {
                     // A row near the shooter for its size sees its blocks, each as fine as
                     // the row's distance to it asks.
                     let row_box = Aabb::from_points(&[sm.shape.point(ss[0], t), sm.shape.point(s_end, t)]);
-                    let level =
-                        if far { 0 } else { shooter.level_for(box_distance(&row_box, &shooter.bounds), rec.levels) };
-                    let mut f = [0.0; LANES];
-                    if level == 0 {
-                        if let Some(f8) = &nodes {
-                            let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
-                            let ratio = interpolate(&serendipity_basis(&xi, eta), f8);
-                            let point = point_form_factor(&rec.point, &x, &y);
-                            for l in 0..LANES {
-                                f[l] = ratio[l] * point[l];
-                            }
-                        } else if let Some(poly) = rec.polygon(0) {
-                            self.kernel.row(poly, &x, &y, &mut f);
-                        }
-                        let power = shooter.blocks[0].power;
-                        let weights = rec.weights;
-                        let mut v = [0.0; LANES];
-                        if sm.has_elements && matches!(view, View::Partial(_) | View::Trace) {
-                            // Each ray stands for the light of its part of the shooter: its
-                            // weight times its point-to-point form factor, cos cos / r^2
-                            // (Wallace, Elmquist and Haines 1989). Light from a shooter seen
-                            // at a grazing angle comes mostly from its parts far from the
-                            // receiving plane; equal weights would let the rest decide.
-                            let ns = rec.shooter_normal;
-                            let (mut num, mut den, mut plain) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-                            for (k, q) in rec.targets_local.iter().enumerate() {
-                                for l in 0..LANES {
-                                    let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z);
-                                    let r2 = dx * dx + dy * dy + dz * dz;
-                                    let cs = -(dx * ns.x + dy * ns.y + dz * ns.z);
-                                    let a = weights[k] * dz.max(0.0) * cs.max(0.0) / (r2 * r2);
-                                    num[l] += a * vr[k][l];
-                                    den[l] += a;
-                                    plain[l] += weights[k] * vr[k][l];
-                                }
-                            }
-                            for l in 0..LANES {
-                                // (A target at the receiver itself, in scenes whose surfaces
-                                // cross, would weigh infinitely: fall back to the weights.)
-                                let weighted = num[l] / den[l];
-                                v[l] = if den[l] > 0.0 && weighted.is_finite() { weighted } else { plain[l] };
-                            }
-                        } else {
-                            for l in 0..LANES {
-                                v[l] = weights[0] * vr[0][l]
-                                    + weights[1] * vr[1][l]
-                                    + weights[2] * vr[2][l]
-                                    + weights[3] * vr[3][l];
-                            }
-                        }
-                        for l in 0..LANES {
-                            let v = v[l];
-                            let fv = f[l] * v;
-                            delta[0][l] = power.x * fv;
-                            delta[1][l] = power.y * fv;
-                            delta[2][l] = power.z * fv;
-                        }
+                    let pieces = |l: usize| {
+                        let k = pieces_of[r][l];
+                        (straddled && k != NO_STRADDLE).then(|| &info.straddles[k as usize])
+                    };
+                    let most = (0..LANES).filter_map(pieces).map(|st| usize::from(st.piece_count)).max().unwrap_or(0);
+                    if most == 0 {
+                        delta = row_light(&x, &y, &row_box, t, vr);
                     } else {
-                        // The tile's interpolated blocks, then depth first from its other
-                        // blocks (or the whole patch's children): a block at least NEAR
-                        // times its size from the row shoots whole, a nearer one as its
-                        // children (prepared for this surface: it is nearer still to it).
-                        let stratum_of = |block: &Block| if sm.has_elements { usize::from(block.stratum) } else { 0 };
-                        let mut stack = [0u16; 4 * MAX_LEVEL + MAX_TILE_BLOCKS];
-                        let mut top = 0;
-                        if let Some((interpolated, refined)) = split {
-                            let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
-                            let basis = serendipity_basis(&xi, eta);
-                            for ib in &tile_blocks.interpolated[..interpolated] {
-                                let block = &shooter.blocks[usize::from(ib.block)];
-                                let point = point_form_factor(&ib.point, &x, &y);
-                                let vs = &vr[stratum_of(block)];
-                                let ratio = interpolate(&basis, &ib.nodes);
-                                for l in 0..LANES {
-                                    let fv = ratio[l] * point[l] * vs[l];
-                                    delta[0][l] += block.power.x * fv;
-                                    delta[1][l] += block.power.y * fv;
-                                    delta[2][l] += block.power.z * fv;
-                                }
-                            }
-                            stack[..refined].copy_from_slice(&tile_blocks.refined[..refined]);
-                            top = refined;
-                        } else {
-                            let root = &shooter.blocks[0];
-                            stack[..usize::from(root.child_count)]
-                                .copy_from_slice(&root.children[..usize::from(root.child_count)]);
-                            top += usize::from(root.child_count);
-                        }
-                        while top > 0 {
-                            top -= 1;
-                            let b = usize::from(stack[top]);
-                            let block = &shooter.blocks[b];
-                            let children = usize::from(block.child_count);
-                            if children > 0
-                                && usize::from(block.level) + 1 < rec.levels
-                                && NEAR * block.size > box_distance(&row_box, &block.bounds)
-                            {
-                                stack[top..top + children].copy_from_slice(&block.children[..children]);
-                                top += children;
-                                continue;
-                            }
-                            let Some(poly) = rec.polygon(b) else { continue };
-                            self.kernel.row(poly, &x, &y, &mut f);
-                            let vs = &vr[stratum_of(block)];
+                        // A straddling element takes its form factors at the centroids of
+                        // the pieces of its free part, weighted by their shares: its centre
+                        // may lie under a cover, behind the plane of a face that lights the
+                        // free part (the floor of a slot between two blocks), and around a
+                        // cover's corner one point cannot stand for both arms of the L.
+                        for k in 0..most {
+                            let (mut xk, mut yk, mut box_k) = (x, y, row_box);
+                            let mut weight = [if k == 0 { 1.0 } else { 0.0 }; LANES];
                             for l in 0..LANES {
-                                let fv = f[l] * vs[l];
-                                delta[0][l] += block.power.x * fv;
-                                delta[1][l] += block.power.y * fv;
-                                delta[2][l] += block.power.z * fv;
+                                let Some(st) = pieces(l) else { continue };
+                                let ((fs, ft), w) = st.pieces[k.min(usize::from(st.piece_count) - 1)];
+                                xk[l] = fs * info.sx + ft * info.tx;
+                                yk[l] = ft * info.ty;
+                                box_k = box_k.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
+                                weight[l] = if k < usize::from(st.piece_count) { w } else { 0.0 };
+                            }
+                            let part = row_light(&xk, &yk, &box_k, t, vr);
+                            for (d, p) in delta.iter_mut().zip(&part) {
+                                for l in 0..LANES {
+                                    d[l] += weight[l] * p[l];
+                                }
                             }
                         }
                     }
@@ -1829,10 +1881,11 @@ impl ShotContext<'_> {
     }
 
     /// For the receivers of `tile` whose elements a cover's edge crosses (`info.straddles`):
-    /// their free share into `free`, and the visibility of each target whose ray origin
+    /// their free share into `free`, which straddle each is into `pieces_of`, and the visibility of each target whose ray origin
     /// is covered replaced by the mean of those whose origins are not, or where none is,
     /// by the rays from a point of the free part (against the surface's shadows; where
     /// its rays are traced, the origins' answer stands). Whether there were any.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn straddle(
         &self,
@@ -1842,16 +1895,18 @@ impl ShotContext<'_> {
         cols: u32,
         vis: &mut [[[f64; LANES]; 4]; LANES],
         free: &mut [[f64; LANES]; LANES],
+        pieces_of: &mut [[u32; LANES]; LANES],
     ) -> bool {
         let count = self.shooter.sample_count.clamp(1, 4);
         let mut any = false;
         for (r, vr) in vis.iter_mut().enumerate().take(band.rows as usize) {
             let first = (band.row0 + r as u32) * cols + tile.col0;
             let from = info.straddles.partition_point(|x| x.receiver < first);
-            for st in info.straddles[from..].iter().take_while(|x| x.receiver < first + tile.ncol) {
+            for (k, st) in info.straddles[from..].iter().take_while(|x| x.receiver < first + tile.ncol).enumerate() {
                 let l = (st.receiver - first) as usize;
                 any = true;
                 free[r][l] = st.free;
+                pieces_of[r][l] = (from + k) as u32;
                 let covered = st.covered[count - 1];
                 let (mut sum, mut seen) = (0.0, 0u8);
                 for (q, target) in vr.iter().enumerate().take(count) {
