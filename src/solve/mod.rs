@@ -1684,123 +1684,6 @@ impl ShotContext<'_> {
                 self.split_blocks(sm, info, &tile, &ss, rec, tile_blocks)
             };
             let (t_lo, t_hi) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow.max(2) - 1));
-            // The light a row's receivers at local (x, y) get (before their free shares),
-            // `row_box` holding them, `t` the row's, `vr` its visibility.
-            let row_light = |x: &[f64; LANES], y: &[f64; LANES], row_box: &Aabb, t: f64, vr: &[[f64; LANES]; 4]| {
-                let mut delta = [[0.0f64; LANES]; 3];
-                let level = if far { 0 } else { shooter.level_for(box_distance(row_box, &shooter.bounds), rec.levels) };
-                let mut f = [0.0; LANES];
-                if level == 0 {
-                    if let Some(f8) = &nodes {
-                        let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
-                        let ratio = interpolate(&serendipity_basis(&xi, eta), f8);
-                        let point = point_form_factor(&rec.point, x, y);
-                        for l in 0..LANES {
-                            f[l] = ratio[l] * point[l];
-                        }
-                    } else if let Some(poly) = rec.polygon(0) {
-                        self.kernel.row(poly, x, y, &mut f);
-                    }
-                    let power = shooter.blocks[0].power;
-                    let weights = rec.weights;
-                    let mut v = [0.0; LANES];
-                    if sm.has_elements && matches!(view, View::Partial(_) | View::Trace) {
-                        // Each ray stands for the light of its part of the shooter: its
-                        // weight times its point-to-point form factor, cos cos / r^2
-                        // (Wallace, Elmquist and Haines 1989). Light from a shooter seen
-                        // at a grazing angle comes mostly from its parts far from the
-                        // receiving plane; equal weights would let the rest decide.
-                        let ns = rec.shooter_normal;
-                        let (mut num, mut den, mut plain) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-                        for (k, q) in rec.targets_local.iter().enumerate() {
-                            for l in 0..LANES {
-                                let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z);
-                                let r2 = dx * dx + dy * dy + dz * dz;
-                                let cs = -(dx * ns.x + dy * ns.y + dz * ns.z);
-                                let a = weights[k] * dz.max(0.0) * cs.max(0.0) / (r2 * r2);
-                                num[l] += a * vr[k][l];
-                                den[l] += a;
-                                plain[l] += weights[k] * vr[k][l];
-                            }
-                        }
-                        for l in 0..LANES {
-                            // (A target at the receiver itself, in scenes whose surfaces
-                            // cross, would weigh infinitely: fall back to the weights.)
-                            let weighted = num[l] / den[l];
-                            v[l] = if den[l] > 0.0 && weighted.is_finite() { weighted } else { plain[l] };
-                        }
-                    } else {
-                        for l in 0..LANES {
-                            v[l] = weights[0] * vr[0][l]
-                                + weights[1] * vr[1][l]
-                                + weights[2] * vr[2][l]
-                                + weights[3] * vr[3][l];
-                        }
-                    }
-                    for l in 0..LANES {
-                        let v = v[l];
-                        let fv = f[l] * v;
-                        delta[0][l] = power.x * fv;
-                        delta[1][l] = power.y * fv;
-                        delta[2][l] = power.z * fv;
-                    }
-                } else {
-                    // The tile's interpolated blocks, then depth first from its other
-                    // blocks (or the whole patch's children): a block at least NEAR
-                    // times its size from the row shoots whole, a nearer one as its
-                    // children (prepared for this surface: it is nearer still to it).
-                    let stratum_of = |block: &Block| if sm.has_elements { usize::from(block.stratum) } else { 0 };
-                    let mut stack = [0u16; 4 * MAX_LEVEL + MAX_TILE_BLOCKS];
-                    let mut top = 0;
-                    if let Some((interpolated, refined)) = split {
-                        let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
-                        let basis = serendipity_basis(&xi, eta);
-                        for ib in &tile_blocks.interpolated[..interpolated] {
-                            let block = &shooter.blocks[usize::from(ib.block)];
-                            let point = point_form_factor(&ib.point, x, y);
-                            let vs = &vr[stratum_of(block)];
-                            let ratio = interpolate(&basis, &ib.nodes);
-                            for l in 0..LANES {
-                                let fv = ratio[l] * point[l] * vs[l];
-                                delta[0][l] += block.power.x * fv;
-                                delta[1][l] += block.power.y * fv;
-                                delta[2][l] += block.power.z * fv;
-                            }
-                        }
-                        stack[..refined].copy_from_slice(&tile_blocks.refined[..refined]);
-                        top = refined;
-                    } else {
-                        let root = &shooter.blocks[0];
-                        stack[..usize::from(root.child_count)]
-                            .copy_from_slice(&root.children[..usize::from(root.child_count)]);
-                        top += usize::from(root.child_count);
-                    }
-                    while top > 0 {
-                        top -= 1;
-                        let b = usize::from(stack[top]);
-                        let block = &shooter.blocks[b];
-                        let children = usize::from(block.child_count);
-                        if children > 0
-                            && usize::from(block.level) + 1 < rec.levels
-                            && NEAR * block.size > box_distance(row_box, &block.bounds)
-                        {
-                            stack[top..top + children].copy_from_slice(&block.children[..children]);
-                            top += children;
-                            continue;
-                        }
-                        let Some(poly) = rec.polygon(b) else { continue };
-                        self.kernel.row(poly, x, y, &mut f);
-                        let vs = &vr[stratum_of(block)];
-                        for l in 0..LANES {
-                            let fv = f[l] * vs[l];
-                            delta[0][l] += block.power.x * fv;
-                            delta[1][l] += block.power.y * fv;
-                            delta[2][l] += block.power.z * fv;
-                        }
-                    }
-                }
-                delta
-            };
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
                 let row = r * cols_us + col0 as usize;
                 let mut delta = [[0.0f64; LANES]; 3];
@@ -1818,31 +1701,144 @@ impl ShotContext<'_> {
                         let k = pieces_of[r][l];
                         (straddled && k != NO_STRADDLE).then(|| &info.straddles[k as usize])
                     };
+                    // A straddling element takes its form factors at the centroids of the
+                    // pieces of its free part, weighted by their shares: its centre may lie
+                    // under a cover, behind the plane of a face that lights the free part
+                    // (the floor of a slot between two blocks), and around a cover's corner
+                    // one point cannot stand for both arms of the L. A row evaluates once
+                    // per piece of its most divided element.
                     let most = (0..LANES).filter_map(pieces).map(|st| usize::from(st.piece_count)).max().unwrap_or(0);
-                    if most == 0 {
-                        delta = row_light(&x, &y, &row_box, t, vr);
-                    } else {
-                        // A straddling element takes its form factors at the centroids of
-                        // the pieces of its free part, weighted by their shares: its centre
-                        // may lie under a cover, behind the plane of a face that lights the
-                        // free part (the floor of a slot between two blocks), and around a
-                        // cover's corner one point cannot stand for both arms of the L.
-                        for k in 0..most {
-                            let (mut xk, mut yk, mut box_k) = (x, y, row_box);
-                            let mut weight = [if k == 0 { 1.0 } else { 0.0 }; LANES];
-                            for l in 0..LANES {
-                                let Some(st) = pieces(l) else { continue };
-                                let ((fs, ft), w) = st.pieces[k.min(usize::from(st.piece_count) - 1)];
-                                xk[l] = fs * info.sx + ft * info.tx;
-                                yk[l] = ft * info.ty;
-                                box_k = box_k.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
-                                weight[l] = if k < usize::from(st.piece_count) { w } else { 0.0 };
-                            }
-                            let part = row_light(&xk, &yk, &box_k, t, vr);
-                            for (d, p) in delta.iter_mut().zip(&part) {
+                    for k in 0..most.max(1) {
+                        let (mut xk, mut yk, mut box_k) = (x, y, row_box);
+                        let mut weight = [if k == 0 { 1.0 } else { 0.0 }; LANES];
+                        for l in 0..LANES {
+                            let Some(st) = pieces(l) else { continue };
+                            let ((fs, ft), w) = st.pieces[k.min(usize::from(st.piece_count) - 1)];
+                            xk[l] = fs * info.sx + ft * info.tx;
+                            yk[l] = ft * info.ty;
+                            box_k = box_k.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
+                            weight[l] = if k < usize::from(st.piece_count) { w } else { 0.0 };
+                        }
+                        let (x, y, row_box) = (&xk, &yk, &box_k);
+                        // The light the row's receivers at local (x, y) get (before their
+                        // free shares).
+                        let mut part = [[0.0f64; LANES]; 3];
+                        let level =
+                            if far { 0 } else { shooter.level_for(box_distance(row_box, &shooter.bounds), rec.levels) };
+                        let mut f = [0.0; LANES];
+                        if level == 0 {
+                            if let Some(f8) = &nodes {
+                                let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
+                                let ratio = interpolate(&serendipity_basis(&xi, eta), f8);
+                                let point = point_form_factor(&rec.point, x, y);
                                 for l in 0..LANES {
-                                    d[l] += weight[l] * p[l];
+                                    f[l] = ratio[l] * point[l];
                                 }
+                            } else if let Some(poly) = rec.polygon(0) {
+                                self.kernel.row(poly, x, y, &mut f);
+                            }
+                            let power = shooter.blocks[0].power;
+                            let weights = rec.weights;
+                            let mut v = [0.0; LANES];
+                            if sm.has_elements && matches!(view, View::Partial(_) | View::Trace) {
+                                // Each ray stands for the light of its part of the shooter: its
+                                // weight times its point-to-point form factor, cos cos / r^2
+                                // (Wallace, Elmquist and Haines 1989). Light from a shooter seen
+                                // at a grazing angle comes mostly from its parts far from the
+                                // receiving plane; equal weights would let the rest decide.
+                                let ns = rec.shooter_normal;
+                                let (mut num, mut den, mut plain) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+                                for (k, q) in rec.targets_local.iter().enumerate() {
+                                    for l in 0..LANES {
+                                        let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z);
+                                        let r2 = dx * dx + dy * dy + dz * dz;
+                                        let cs = -(dx * ns.x + dy * ns.y + dz * ns.z);
+                                        let a = weights[k] * dz.max(0.0) * cs.max(0.0) / (r2 * r2);
+                                        num[l] += a * vr[k][l];
+                                        den[l] += a;
+                                        plain[l] += weights[k] * vr[k][l];
+                                    }
+                                }
+                                for l in 0..LANES {
+                                    // (A target at the receiver itself, in scenes whose surfaces
+                                    // cross, would weigh infinitely: fall back to the weights.)
+                                    let weighted = num[l] / den[l];
+                                    v[l] = if den[l] > 0.0 && weighted.is_finite() { weighted } else { plain[l] };
+                                }
+                            } else {
+                                for l in 0..LANES {
+                                    v[l] = weights[0] * vr[0][l]
+                                        + weights[1] * vr[1][l]
+                                        + weights[2] * vr[2][l]
+                                        + weights[3] * vr[3][l];
+                                }
+                            }
+                            for l in 0..LANES {
+                                let v = v[l];
+                                let fv = f[l] * v;
+                                part[0][l] = power.x * fv;
+                                part[1][l] = power.y * fv;
+                                part[2][l] = power.z * fv;
+                            }
+                        } else {
+                            // The tile's interpolated blocks, then depth first from its other
+                            // blocks (or the whole patch's children): a block at least NEAR
+                            // times its size from the row shoots whole, a nearer one as its
+                            // children (prepared for this surface: it is nearer still to it).
+                            let stratum_of =
+                                |block: &Block| if sm.has_elements { usize::from(block.stratum) } else { 0 };
+                            let mut stack = [0u16; 4 * MAX_LEVEL + MAX_TILE_BLOCKS];
+                            let mut top = 0;
+                            if let Some((interpolated, refined)) = split {
+                                let eta = 2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0;
+                                let basis = serendipity_basis(&xi, eta);
+                                for ib in &tile_blocks.interpolated[..interpolated] {
+                                    let block = &shooter.blocks[usize::from(ib.block)];
+                                    let point = point_form_factor(&ib.point, x, y);
+                                    let vs = &vr[stratum_of(block)];
+                                    let ratio = interpolate(&basis, &ib.nodes);
+                                    for l in 0..LANES {
+                                        let fv = ratio[l] * point[l] * vs[l];
+                                        part[0][l] += block.power.x * fv;
+                                        part[1][l] += block.power.y * fv;
+                                        part[2][l] += block.power.z * fv;
+                                    }
+                                }
+                                stack[..refined].copy_from_slice(&tile_blocks.refined[..refined]);
+                                top = refined;
+                            } else {
+                                let root = &shooter.blocks[0];
+                                stack[..usize::from(root.child_count)]
+                                    .copy_from_slice(&root.children[..usize::from(root.child_count)]);
+                                top += usize::from(root.child_count);
+                            }
+                            while top > 0 {
+                                top -= 1;
+                                let b = usize::from(stack[top]);
+                                let block = &shooter.blocks[b];
+                                let children = usize::from(block.child_count);
+                                if children > 0
+                                    && usize::from(block.level) + 1 < rec.levels
+                                    && NEAR * block.size > box_distance(row_box, &block.bounds)
+                                {
+                                    stack[top..top + children].copy_from_slice(&block.children[..children]);
+                                    top += children;
+                                    continue;
+                                }
+                                let Some(poly) = rec.polygon(b) else { continue };
+                                self.kernel.row(poly, x, y, &mut f);
+                                let vs = &vr[stratum_of(block)];
+                                for l in 0..LANES {
+                                    let fv = f[l] * vs[l];
+                                    part[0][l] += block.power.x * fv;
+                                    part[1][l] += block.power.y * fv;
+                                    part[2][l] += block.power.z * fv;
+                                }
+                            }
+                        }
+                        for (d, p) in delta.iter_mut().zip(&part) {
+                            for l in 0..LANES {
+                                d[l] += weight[l] * p[l];
                             }
                         }
                     }
