@@ -93,21 +93,21 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
     Uncovered::Part { vertices, count: part.len, ratio: a / whole, free }
 }
 
-/// As [`uncovered`], but where one cover takes a corner of the rectangle (its free part
-/// an L, which no convex cut holds: the cut kept one arm and sent the other's light from
-/// it, beside the face the arm runs along) the part is the whole L, as one polygon of up
-/// to [`PART_VERTICES`] vertices (not convex: point-to-polygon form factors do not need
-/// it), with `ratio` its share.
+/// As [`uncovered`], but where one cover alone meets the rectangle and leaves it a free
+/// part no convex cut holds (an L around the cover's corner: the cut kept one arm and
+/// sent the other's light from it, beside the face the arm runs along), the part is the
+/// whole free part, as one polygon of up to [`PART_VERTICES`] vertices (not convex:
+/// point-to-polygon form factors do not need it), with `ratio` its share.
 pub fn uncovered_exact(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncovered {
     let cut = uncovered(s0, s1, t0, t1, covers);
     let Uncovered::Part { ratio, free, .. } = cut else { return cut };
+    if ratio >= free - 1e-9 {
+        return cut;
+    }
     let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
     let whole = area(&rect);
     let mut meeting = covers.iter().filter(|q| covered_area(&rect, q) > 1e-12 * whole);
     let (Some(quad), None) = (meeting.next(), meeting.next()) else { return cut };
-    if ratio >= free - 1e-9 {
-        return cut;
-    }
     // The rectangle beyond the cover's edge k and inside those before it, for each k.
     let mut pieces = [(Poly::default(), 0usize); 4];
     let mut count = 0;
