@@ -1708,18 +1708,19 @@ impl ShotContext<'_> {
                     // one point cannot stand for both arms of the L. A row evaluates once
                     // per piece of its most divided element.
                     let most = (0..LANES).filter_map(pieces).map(|st| usize::from(st.piece_count)).max().unwrap_or(0);
-                    for k in 0..most.max(1) {
-                        let (mut xk, mut yk, mut box_k) = (x, y, row_box);
-                        let mut weight = [if k == 0 { 1.0 } else { 0.0 }; LANES];
+                    for piece in 0..most.max(1) {
+                        let (mut xp, mut yp, mut box_p) = (x, y, row_box);
+                        let mut weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
                         for l in 0..LANES {
                             let Some(st) = pieces(l) else { continue };
-                            let ((fs, ft), w) = st.pieces[k.min(usize::from(st.piece_count) - 1)];
-                            xk[l] = fs * info.sx + ft * info.tx;
-                            yk[l] = ft * info.ty;
-                            box_k = box_k.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
-                            weight[l] = if k < usize::from(st.piece_count) { w } else { 0.0 };
+                            let count = usize::from(st.piece_count);
+                            let ((fs, ft), w) = st.pieces[piece.min(count - 1)];
+                            xp[l] = fs * info.sx + ft * info.tx;
+                            yp[l] = ft * info.ty;
+                            box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
+                            weight[l] = if piece < count { w } else { 0.0 };
                         }
-                        let (x, y, row_box) = (&xk, &yk, &box_k);
+                        let (x, y, row_box) = (&xp, &yp, &box_p);
                         // The light the row's receivers at local (x, y) get (before their
                         // free shares).
                         let mut part = [[0.0f64; LANES]; 3];
