@@ -93,12 +93,15 @@ impl Polygon {
         for k in 0..n {
             let (a, b) = (local[k], local[(k + 1) % n]);
             let (da, db) = (a.z - eps, b.z - eps);
+            // (A convex polygon of n < MAX_VERTICES vertices clips to at most n + 1; a
+            // non-convex one, such as the L of `contact::uncovered_exact`, can cross the
+            // plane more often: one that would not fit is refused, not overrun.)
             if da > 0.0 {
-                clipped[m] = a;
+                *clipped.get_mut(m)? = a;
                 m += 1;
             }
             if (da > 0.0) != (db > 0.0) {
-                clipped[m] = a + (da / (da - db)) * (b - a);
+                *clipped.get_mut(m)? = a + (da / (da - db)) * (b - a);
                 m += 1;
             }
         }
@@ -427,6 +430,47 @@ mod tests {
                     assert!((out[l] - want).abs() <= tol, "case {case} lane {l}: {} vs {want}", out[l]);
                     checked += usize::from(want > 0.0);
                 }
+            }
+        }
+        assert!(checked > 1000, "too few non-zero cases: {checked}");
+    }
+
+    #[test]
+    fn a_non_convex_polygon_sees_as_much_as_its_convex_pieces_together() {
+        // An L (a unit square less its upper right quarter, six vertices) over random
+        // receiving planes, clipped by them in some cases: its form factor from each
+        // receiver must be the sum of its two rectangles' (the scalar reference, which
+        // clips each).
+        let mut next = rng(0x5EED_1234_ABCD_0002);
+        let mut checked = 0;
+        for case in 0..400 {
+            let origin = DVec3::new(next(), next(), next()) * 4.0 - 2.0;
+            let normal = (DVec3::new(next(), next(), next()) - 0.5).normalize();
+            let f = frame(origin, normal.any_orthonormal_vector(), normal);
+            let p0 = origin + normal * (next() * 2.0 - 0.3) + (DVec3::new(next(), next(), next()) - 0.5) * 3.0;
+            let e1 = (DVec3::new(next(), next(), next()) - 0.5) * 2.0;
+            let e2 = (DVec3::new(next(), next(), next()) - 0.5) * 2.0;
+            let cross = e1.cross(e2);
+            if cross.length() < 1e-3 {
+                continue;
+            }
+            let sn = cross.normalize();
+            let at = |s: f64, t: f64| p0 + s * e1 + t * e2;
+            let l = [at(0.0, 0.0), at(1.0, 0.0), at(1.0, 0.5), at(0.5, 0.5), at(0.5, 1.0), at(0.0, 1.0)];
+            let lower = [at(0.0, 0.0), at(1.0, 0.0), at(1.0, 0.5), at(0.0, 0.5)];
+            let upper = [at(0.0, 0.5), at(0.5, 0.5), at(0.5, 1.0), at(0.0, 1.0)];
+            let poly = Polygon::new(&f, &l, sn, 10.0);
+            for _ in 0..LANES {
+                let (x, y) = (next() * 3.0 - 1.5, next() * 3.0 - 1.5);
+                let p = origin + f.axis_x * x + f.axis_y * y;
+                let want = point_to_polygon(p, normal, &lower, sn) + point_to_polygon(p, normal, &upper, sn);
+                let mut out = [0.0; LANES];
+                if let Some(poly) = &poly {
+                    Kernel::detect().row(poly, &[x; LANES], &[y; LANES], &mut out);
+                }
+                let tol = 1e-9 * want.abs().max(1e-6);
+                assert!((out[0] - want).abs() <= tol, "case {case}: {} vs {want}", out[0]);
+                checked += usize::from(want > 0.0);
             }
         }
         assert!(checked > 1000, "too few non-zero cases: {checked}");
