@@ -382,6 +382,30 @@ mod tests {
 
     use crate::solve::test_rng::rng;
 
+    /// A random receiving plane (`f`: at `origin`, with `normal`) and a random
+    /// parallelogram near it (corner `p0`, edges `e1`, `e2`, normal `sn`), partly below
+    /// the plane in some cases (clipped); `None` for a nearly degenerate one.
+    struct Case {
+        f: Frame,
+        origin: DVec3,
+        normal: DVec3,
+        p0: DVec3,
+        e1: DVec3,
+        e2: DVec3,
+        sn: DVec3,
+    }
+
+    fn random_case(next: &mut impl FnMut() -> f64) -> Option<Case> {
+        let origin = DVec3::new(next(), next(), next()) * 4.0 - 2.0;
+        let normal = (DVec3::new(next(), next(), next()) - 0.5).normalize();
+        let f = frame(origin, normal.any_orthonormal_vector(), normal);
+        let p0 = origin + normal * (next() * 2.0 - 0.3) + (DVec3::new(next(), next(), next()) - 0.5) * 3.0;
+        let e1 = (DVec3::new(next(), next(), next()) - 0.5) * 2.0;
+        let e2 = (DVec3::new(next(), next(), next()) - 0.5) * 2.0;
+        let cross = e1.cross(e2);
+        (cross.length() >= 1e-3).then(|| Case { f, origin, normal, p0, e1, e2, sn: cross.normalize() })
+    }
+
     #[test]
     fn atan_polynomial_is_accurate_on_the_unit_interval() {
         for k in 0..=10_000 {
@@ -398,20 +422,7 @@ mod tests {
         let mut checked = 0;
         let kernels = [Kernel::Portable, Kernel::detect()];
         for case in 0..400 {
-            // A random receiving plane and a random parallelogram shooter near it, partly
-            // below the plane in some cases (clipped).
-            let origin = DVec3::new(next(), next(), next()) * 4.0 - 2.0;
-            let normal = (DVec3::new(next(), next(), next()) - 0.5).normalize();
-            let axis = normal.any_orthonormal_vector();
-            let f = frame(origin, axis, normal);
-            let p0 = origin + normal * (next() * 2.0 - 0.3) + (DVec3::new(next(), next(), next()) - 0.5) * 3.0;
-            let e1 = (DVec3::new(next(), next(), next()) - 0.5) * 2.0;
-            let e2 = (DVec3::new(next(), next(), next()) - 0.5) * 2.0;
-            let cross = e1.cross(e2);
-            if cross.length() < 1e-3 {
-                continue;
-            }
-            let sn = cross.normalize();
+            let Some(Case { f, origin, normal, p0, e1, e2, sn }) = random_case(&mut next) else { continue };
             let corners = [p0, p0 + e1, p0 + e1 + e2, p0 + e2];
             let Some(poly) = Polygon::new(&f, &corners, sn, 10.0) else { continue };
             let mut x = [0.0; LANES];
@@ -444,17 +455,7 @@ mod tests {
         let mut next = rng(0x5EED_1234_ABCD_0002);
         let mut checked = 0;
         for case in 0..400 {
-            let origin = DVec3::new(next(), next(), next()) * 4.0 - 2.0;
-            let normal = (DVec3::new(next(), next(), next()) - 0.5).normalize();
-            let f = frame(origin, normal.any_orthonormal_vector(), normal);
-            let p0 = origin + normal * (next() * 2.0 - 0.3) + (DVec3::new(next(), next(), next()) - 0.5) * 3.0;
-            let e1 = (DVec3::new(next(), next(), next()) - 0.5) * 2.0;
-            let e2 = (DVec3::new(next(), next(), next()) - 0.5) * 2.0;
-            let cross = e1.cross(e2);
-            if cross.length() < 1e-3 {
-                continue;
-            }
-            let sn = cross.normalize();
+            let Some(Case { f, origin, normal, p0, e1, e2, sn }) = random_case(&mut next) else { continue };
             let at = |s: f64, t: f64| p0 + s * e1 + t * e2;
             let l = [at(0.0, 0.0), at(1.0, 0.0), at(1.0, 0.5), at(0.5, 0.5), at(0.5, 1.0), at(0.0, 1.0)];
             let lower = [at(0.0, 0.0), at(1.0, 0.0), at(1.0, 0.5), at(0.0, 0.5)];
