@@ -1651,14 +1651,13 @@ impl ShotContext<'_> {
                 View::Trace => self.trace(sm, &tile, candidates, &rec.targets, &mut vis, &mut cache),
             }
             // Receivers whose elements a cover's edge crosses: light on their free share,
-            // seen from their rays' origins outside the covers.
-            // (`pieces_of`: which straddle each receiver of the tile is, if one.)
-            let mut free = [[1.0f64; LANES]; LANES];
+            // seen from their rays' origins outside the covers (`pieces_of`: which
+            // straddle each receiver of the tile is, if one).
             let mut pieces_of = [[NO_STRADDLE; LANES]; LANES];
             let straddled = !self.coarse
                 && !info.straddles.is_empty()
                 && !matches!(view, View::Blocked)
-                && self.straddle(info, band, &tile, cols, &mut vis, &mut free, &mut pieces_of);
+                && self.straddle(info, band, &tile, cols, &mut vis, &mut pieces_of);
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
@@ -1718,7 +1717,8 @@ impl ShotContext<'_> {
                             xp[l] = fs * info.sx + ft * info.tx;
                             yp[l] = ft * info.ty;
                             box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
-                            weight[l] = if piece < count { w } else { 0.0 };
+                            // On its free share only.
+                            weight[l] = if piece < count { w * st.free } else { 0.0 };
                         }
                         let (x, y, row_box) = (&xp, &yp, &box_p);
                         // The light the row's receivers at local (x, y) get (before their
@@ -1844,13 +1844,6 @@ impl ShotContext<'_> {
                         }
                     }
                 }
-                if straddled {
-                    for d in &mut delta {
-                        for (d, f) in d.iter_mut().zip(&free[r]) {
-                            *d *= f;
-                        }
-                    }
-                }
                 let rho = info.reflect;
                 for (channel, dchannel, (rho, d)) in [
                     (&mut *out_r, &mut *dr, (rho.x, &delta[0])),
@@ -1878,11 +1871,10 @@ impl ShotContext<'_> {
     }
 
     /// For the receivers of `tile` whose elements a cover's edge crosses (`info.straddles`):
-    /// their free share into `free`, which straddle each is into `pieces_of`, and the visibility of each target whose ray origin
-    /// is covered replaced by the mean of those whose origins are not, or where none is,
-    /// by the rays from a point of the free part (against the surface's shadows; where
-    /// its rays are traced, the origins' answer stands). Whether there were any.
-    #[allow(clippy::too_many_arguments)]
+    /// which straddle each is, into `pieces_of`, and the visibility of each target whose
+    /// ray origin is covered replaced by the mean of those whose origins are not, or where
+    /// none is, by the rays from a point of the free part (against the surface's shadows;
+    /// where its rays are traced, the origins' answer stands). Whether there were any.
     #[inline(always)]
     fn straddle(
         &self,
@@ -1891,7 +1883,6 @@ impl ShotContext<'_> {
         tile: &Tile,
         cols: u32,
         vis: &mut [[[f64; LANES]; 4]; LANES],
-        free: &mut [[f64; LANES]; LANES],
         pieces_of: &mut [[u32; LANES]; LANES],
     ) -> bool {
         let count = self.shooter.sample_count.clamp(1, 4);
@@ -1902,7 +1893,6 @@ impl ShotContext<'_> {
             for (k, st) in info.straddles[from..].iter().take_while(|x| x.receiver < first + tile.ncol).enumerate() {
                 let l = (st.receiver - first) as usize;
                 any = true;
-                free[r][l] = st.free;
                 pieces_of[r][l] = (from + k) as u32;
                 let covered = st.covered[count - 1];
                 let (mut sum, mut seen) = (0.0, 0u8);
