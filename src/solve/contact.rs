@@ -108,24 +108,9 @@ pub fn uncovered_exact(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> 
     let whole = area(&rect);
     let mut meeting = covers.iter().filter(|q| covered_area(&rect, q) > 1e-12 * whole);
     let (Some(quad), None) = (meeting.next(), meeting.next()) else { return cut };
-    // The rectangle beyond the cover's edge k and inside those before it, for each k.
-    let mut pieces = [(Poly::default(), 0usize); 4];
-    let mut count = 0;
-    let mut inside = Poly::from(&rect);
-    for k in 0..4 {
-        let (a, b) = (quad[k], quad[(k + 1) % 4]);
-        let beyond = clip_half(inside.as_slice(), (b, a));
-        if area(beyond.as_slice()) > 1e-12 * whole {
-            pieces[count] = (beyond, k);
-            count += 1;
-        }
-        inside = clip_half(inside.as_slice(), (a, b));
-        if inside.len == 0 {
-            break;
-        }
-    }
     // Each piece lies beyond the line of its edge, the later ones inside it: from the
     // last, each earlier piece joins the union along its line.
+    let (pieces, count) = beyond_edges(&Poly::from(&rect), quad, 1e-12 * whole);
     let Some(((last, _), earlier)) = pieces[..count].split_last() else { return cut };
     let size = s1 - s0 + t1 - t0;
     let mut l = *last;
@@ -141,6 +126,28 @@ pub fn uncovered_exact(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> 
     let mut vertices = [(0.0, 0.0); PART_VERTICES];
     vertices[..l.len].copy_from_slice(l.as_slice());
     Uncovered::Part { vertices, count: l.len, ratio: a / whole, free }
+}
+
+/// `poly` less the convex `quad`, as disjoint convex parts: for each edge k of `quad`,
+/// the part beyond it and inside the edges before it (with k), those of more than
+/// `least` area.
+fn beyond_edges(poly: &Poly, quad: &Quad2, least: f64) -> ([(Poly, usize); 4], usize) {
+    let mut parts = [(Poly::default(), 0); 4];
+    let mut count = 0;
+    let mut inside = *poly;
+    for k in 0..4 {
+        if inside.len == 0 {
+            break;
+        }
+        let (a, b) = (quad[k], quad[(k + 1) % 4]);
+        let beyond = clip_half(inside.as_slice(), (b, a));
+        if area(beyond.as_slice()) > least {
+            parts[count] = (beyond, k);
+            count += 1;
+        }
+        inside = clip_half(inside.as_slice(), (a, b));
+    }
+    (parts, count)
 }
 
 /// The union of convex, counter-clockwise `a` and `b`, which lie on either side of
@@ -205,8 +212,7 @@ pub type Piece = ((f64, f64), f64);
 /// corner the free part is an L, which no one point stands for: the arm beside one face
 /// sees that face at point-blank range, the other does not. Each cover splits every
 /// piece into its parts beyond each of the cover's edges and inside the edges before
-/// (disjoint, convex, their union the piece less the cover). Empty where next to
-/// nothing is free.
+/// (`beyond_edges`). Empty where next to nothing is free.
 pub fn free_pieces(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> ([Piece; FREE_PIECES], usize) {
     const MOST: usize = 16;
     let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
@@ -221,18 +227,12 @@ pub fn free_pieces(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> ([Pi
         let mut next = [Poly::default(); MOST];
         let mut n = 0;
         for piece in &pieces[..count] {
-            let mut inside = *piece;
-            for k in 0..4 {
-                if inside.len == 0 {
-                    break;
-                }
-                let (a, b) = (quad[k], quad[(k + 1) % 4]);
-                let beyond = clip_half(inside.as_slice(), (b, a));
-                if area(beyond.as_slice()) > 1e-12 * whole && n < MOST {
-                    next[n] = beyond;
+            let (parts, m) = beyond_edges(piece, quad, 1e-12 * whole);
+            for (part, _) in &parts[..m] {
+                if n < MOST {
+                    next[n] = *part;
                     n += 1;
                 }
-                inside = clip_half(inside.as_slice(), (a, b));
             }
         }
         pieces = next;
