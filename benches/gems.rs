@@ -628,5 +628,6 @@ fn map(a: &str, b: &str, name: &str) {
     println!("{b}, per element of {a}:");
     rows(&|k| format!("{:6.3}", b_means[k]));
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    println!("means: {a} {:.5}, {b} resampled {:.5}", mean(&av), mean(&b_means));
+    let (ma, mb) = (mean(&av), mean(&b_means));
+    println!("means: {a} {ma:.5e}, {b} resampled {mb:.5e} ({:+.2}%)", 100.0 * (ma - mb) / mb);
 }

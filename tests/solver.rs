@@ -893,7 +893,8 @@ fn a_floor_around_a_box_keeps_its_light_wherever_its_elements_edges_fall() {
     // under the box and behind the planes of the faces that light their free parts; and
     // those around a corner of the box sent the light of both arms of their L from one:
     // the floor of 8 x 8 elements was 0.78% darker than one of 64 x 64 (box 0.415 to
-    // 0.71). Now within 0.3% (measured -0.12% and -0.07%).
+    // 0.71). Now within 0.3% (measured -0.12% and -0.07%; since each piece of the free
+    // part sees the shooter from its own ray origins, +0.19% and +0.00%).
     for (x0, x1) in [(0.415, 0.71), (0.335, 0.585)] {
         let (coarse, fine) = (box_on_a_floor(x0, x1, 8), box_on_a_floor(x0, x1, 64));
         let (c, f) = (face_mean(&coarse, "floor"), face_mean(&fine, "floor"));
@@ -1013,5 +1014,71 @@ fn a_box_face_gets_the_light_of_the_floor_beside_it_wherever_the_floor_elements_
             let (c, f) = (face_mean(&coarse, name), face_mean(&fine, name));
             assert!(f > 0.0 && ((c - f) / f).abs() < 0.025, "box {x0}..{x1}, {name}: {c} on 8 x 8, {f} on 64 x 64");
         }
+    }
+}
+
+#[test]
+fn a_floor_element_around_a_boxs_corner_gets_the_light_of_each_arm_as_that_arm_sees_the_lamp() {
+    // Around a box's corner a floor element's free part is an L; with a lamp low beside
+    // the box one arm lies in the box's shadow and the other is lit. The element took one
+    // visibility for both arms, from its ray origins outside the box (in the Graphics Gems
+    // room a floor element at the short block's corner was 38% too bright in direct
+    // light). Each arm now sees the lamp from its own origins. Against the exact direct
+    // light over the free part (point-to-polygon form factor to a small lamp times the
+    // ray test to its centre, on a 200 x 200 grid), for six box corners across the
+    // element: within 18% (measured -14.4% to +3.3%, four rays per arm; before: -19%,
+    // -11%, +39%, and a thin L wholly dark though part of it sees the lamp).
+    let (rho, e, lamp) = (0.5, 100.0, DVec3::new(0.95, 0.9, 0.3));
+    let lamp_square =
+        [(-0.01, -0.01), (0.01, -0.01), (0.01, 0.01), (-0.01, 0.01)].map(|(dx, dz)| lamp + DVec3::new(dx, 0.0, dz));
+    let (x1, z1, h) = (0.8, 0.8, 0.3);
+    let (lo, size) = (0.375, 0.125);
+    for (x0, z0) in [(0.41, 0.44), (0.40, 0.47), (0.45, 0.40), (0.39, 0.39), (0.47, 0.46), (0.43, 0.485)] {
+        let script = format!(
+            "gn_material f radiosity reflect {rho} {rho} {rho}\n\
+             gn_material b radiosity reflect 0 0 0\n\
+             gn_material lamp radiosity reflect 0 0 0 emission {e} {e} {e}\n\
+             gn_model floor recsurface {{{{0 0 0}} {{0 0 1}} {{1 0 0}}}} elements 8 8 material f\n\
+             gn_model lamp recsurface {{{{0.94 0.9 0.29}} {{0.96 0.9 0.29}} {{0.94 0.9 0.31}}}} material lamp\n\
+             gn_model west recsurface {{{{{x0} 0 {z0}}} {{{x0} 0 {z1}}} {{{x0} {h} {z0}}}}} material b\n\
+             gn_model east recsurface {{{{{x1} 0 {z0}}} {{{x1} {h} {z0}}} {{{x1} 0 {z1}}}}} material b\n\
+             gn_model top recsurface {{{{{x0} {h} {z0}}} {{{x1} {h} {z0}}} {{{x0} {h} {z1}}}}} material b\n\
+             gn_model bottom recsurface {{{{{x0} 0 {z0}}} {{{x1} 0 {z0}}} {{{x0} 0 {z1}}}}} material b\n\
+             gn_model south recsurface {{{{{x0} 0 {z0}}} {{{x0} {h} {z0}}} {{{x1} 0 {z0}}}}} material b\n\
+             gn_model north recsurface {{{{{x0} 0 {z1}}} {{{x1} 0 {z1}}} {{{x0} {h} {z1}}}}} material b\n\
+             gn_camera c eye 0.5 0.5 3 lookat 0.5 0.5 0 shadows 4\n\
+             gn_render c threshold 0.0001\n"
+        );
+        let scene = scene(&script);
+        let mesh = Mesh::new(&scene);
+        let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+        // The floor's s runs along z (columns), t along x (rows): element (3, 3).
+        let got = solution.receiver_radiosity[mesh.surfaces[0].receiver(3, 3)].x;
+        // The box, as the ray test sees it: does the segment from p to the lamp enter it?
+        let blocked = |p: DVec3| {
+            let d = lamp - p;
+            let (mut t0, mut t1) = (0.0f64, 1.0f64);
+            for (o, dv, a, b) in [(p.x, d.x, x0, x1), (p.y, d.y, 0.0, h), (p.z, d.z, z0, z1)] {
+                let (ta, tb) = ((a - o) / dv, (b - o) / dv);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+            t0 < t1
+        };
+        let n = 200;
+        let mut sum = 0.0;
+        for a in 0..n {
+            for b in 0..n {
+                let (x, z) = (lo + size * (a as f64 + 0.5) / n as f64, lo + size * (b as f64 + 0.5) / n as f64);
+                let p = DVec3::new(x, 0.0, z);
+                if (x > x0 && z > z0) || blocked(p) {
+                    continue;
+                }
+                sum += point_to_polygon(p, DVec3::Y, &lamp_square, -DVec3::Y);
+            }
+        }
+        let expected = rho * e * sum / (n * n) as f64;
+        let off = (got - expected) / expected;
+        assert!(off.abs() < 0.18, "corner ({x0}, {z0}): element {got:.5}, exact {expected:.5}, {:+.1}%", 100.0 * off);
     }
 }

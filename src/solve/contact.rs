@@ -203,17 +203,36 @@ fn merge_along(a: &Poly, b: &Poly, (p, q): ((f64, f64), (f64, f64)), size: f64) 
 /// The most pieces [`free_pieces`] returns.
 pub const FREE_PIECES: usize = 3;
 
-/// A convex piece of a free part: its centroid (s, t) and its share of the free area.
-pub type Piece = ((f64, f64), f64);
+/// A convex piece of a free part.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Piece {
+    /// Its centroid (s, t): where its form factors are taken.
+    pub centroid: (f64, f64),
+    /// Its share of the free area.
+    pub share: f64,
+    /// Where its rays leave, one per ray target (the first `samples.len()` of
+    /// [`free_pieces`]): the pattern over its bounding box, each point outside the piece
+    /// pulled towards the centroid until inside.
+    pub origins: [(f64, f64); 4],
+}
 
 /// What `covers` leave free of the (s, t) rectangle `[s0, s1] x [t0, t1]`, as up to
-/// [`FREE_PIECES`] convex pieces: each piece's centroid and its share of the free area
-/// (the shares sum to 1; pieces under a twentieth of it are left out). Around a cover's
+/// [`FREE_PIECES`] convex pieces (the shares sum to 1; pieces under a twentieth of it are
+/// left out), each with a ray origin inside it per `samples` offset (in its bounding
+/// box's sizes from the box's centre, each within +-1/2; at most four). Around a cover's
 /// corner the free part is an L, which no one point stands for: the arm beside one face
-/// sees that face at point-blank range, the other does not. Each cover splits every
-/// piece into its parts beyond each of the cover's edges and inside the edges before
-/// (`beyond_edges`). Empty where next to nothing is free.
-pub fn free_pieces(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> ([Piece; FREE_PIECES], usize) {
+/// sees that face at point-blank range, the other does not, and one arm may lie in a
+/// block's shadow that the other is clear of. Each cover splits every piece into its
+/// parts beyond each of the cover's edges and inside the edges before (`beyond_edges`).
+/// Empty where next to nothing is free.
+pub fn free_pieces(
+    s0: f64,
+    s1: f64,
+    t0: f64,
+    t1: f64,
+    covers: &[Quad2],
+    samples: &[(f64, f64)],
+) -> ([Piece; FREE_PIECES], usize) {
     const MOST: usize = 16;
     let rect = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
     let whole = area(&rect);
@@ -238,27 +257,48 @@ pub fn free_pieces(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> ([Pi
         pieces = next;
         count = n;
     }
-    let mut sized = [((0.0, 0.0), 0.0); MOST];
-    for (slot, piece) in sized.iter_mut().zip(&pieces[..count]) {
-        *slot = (centroid(piece.as_slice()), area(piece.as_slice()));
+    let mut sized = [(0.0, 0usize); MOST];
+    for (k, (slot, piece)) in sized.iter_mut().zip(&pieces[..count]).enumerate() {
+        *slot = (area(piece.as_slice()), k);
     }
     let sized = &mut sized[..count];
-    sized.sort_unstable_by(|a, b| b.1.total_cmp(&a.1));
-    let free: f64 = sized.iter().map(|p| p.1).sum();
-    let mut out = [((0.0, 0.0), 0.0); FREE_PIECES];
+    sized.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
+    let free: f64 = sized.iter().map(|p| p.0).sum();
+    let mut out = [Piece::default(); FREE_PIECES];
     if free <= 1e-9 * whole {
         return (out, 0);
     }
     let mut n = 0;
-    for &piece in sized.iter().take(FREE_PIECES).filter(|p| p.1 >= 0.05 * free) {
-        out[n] = piece;
+    for &(size, k) in sized.iter().take(FREE_PIECES).filter(|p| p.0 >= 0.05 * free) {
+        let poly = pieces[k].as_slice();
+        let centroid = centroid(poly);
+        let mut origins = [centroid; 4];
+        let (lo, hi) = poly.iter().fold(((f64::MAX, f64::MAX), (f64::MIN, f64::MIN)), |(lo, hi), v| {
+            ((lo.0.min(v.0), lo.1.min(v.1)), (hi.0.max(v.0), hi.1.max(v.1)))
+        });
+        for (origin, (a, b)) in origins.iter_mut().zip(samples) {
+            let point = (0.5 * (lo.0 + hi.0) + a * (hi.0 - lo.0), 0.5 * (lo.1 + hi.1) + b * (hi.1 - lo.1));
+            // A convex piece holds its centroid, so some point on the way to it is inside.
+            let pulled = |f: f64| (centroid.0 + f * (point.0 - centroid.0), centroid.1 + f * (point.1 - centroid.1));
+            *origin = [1.0, 0.75, 0.5, 0.25].into_iter().map(pulled).find(|&p| inside(poly, p)).unwrap_or(centroid);
+        }
+        out[n] = Piece { centroid, share: size, origins };
         n += 1;
     }
-    let kept: f64 = out[..n].iter().map(|p| p.1).sum();
+    let kept: f64 = out[..n].iter().map(|p| p.share).sum();
     for piece in &mut out[..n] {
-        piece.1 /= kept;
+        piece.share /= kept;
     }
     (out, n)
+}
+
+/// Whether `p` lies strictly inside convex `poly` (either orientation).
+fn inside(poly: &[(f64, f64)], p: (f64, f64)) -> bool {
+    let (n, sign) = (poly.len(), signed_area(poly).signum());
+    (0..n).all(|k| {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        sign * ((b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0)) > 0.0
+    })
 }
 
 /// The share of the (s, t) rectangle `[s0, s1] x [t0, t1]` that `covers` leave free
@@ -482,27 +522,36 @@ mod tests {
         // The unit square less its upper right quarter: an L of area 3/4, whose pieces'
         // shares and area-weighted centroid must be the L's (5/12 each way).
         let corner = counter_clockwise([(0.5, 0.5), (2.0, 0.5), (2.0, 2.0), (0.5, 2.0)]);
-        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[corner]);
+        let rooks = [(-0.375, -0.125), (-0.125, 0.375), (0.125, -0.375), (0.375, 0.125)];
+        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[corner], &rooks);
         assert_eq!(n, 2);
-        let shares: f64 = pieces[..n].iter().map(|p| p.1).sum();
-        let cs: f64 = pieces[..n].iter().map(|((s, _), w)| s * w).sum();
-        let ct: f64 = pieces[..n].iter().map(|((_, t), w)| t * w).sum();
+        let shares: f64 = pieces[..n].iter().map(|p| p.share).sum();
+        let cs: f64 = pieces[..n].iter().map(|p| p.centroid.0 * p.share).sum();
+        let ct: f64 = pieces[..n].iter().map(|p| p.centroid.1 * p.share).sum();
         assert!((shares - 1.0).abs() < 1e-12 && (cs - 5.0 / 12.0).abs() < 1e-12 && (ct - 5.0 / 12.0).abs() < 1e-12);
-        for ((s, t), _) in &pieces[..n] {
-            assert!(!is_covered(*s, *t, &[corner]));
+        for piece in &pieces[..n] {
+            assert!(!is_covered(piece.centroid.0, piece.centroid.1, &[corner]));
+            // Each piece's rays leave from inside it, spread over it: four distinct points.
+            for (k, &(s, t)) in piece.origins.iter().enumerate() {
+                assert!(!is_covered(s, t, &[corner]) && (0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t));
+                assert!(piece.origins[..k].iter().all(|&o| o != (s, t)));
+            }
         }
-        // An edge across: one piece, the free strip.
+        // An edge across: one piece, the free strip, its origins the pattern over it.
         let edge = counter_clockwise([(0.25, 0.0), (1.0, 0.0), (1.0, 1.0), (0.25, 1.0)]);
-        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[edge]);
+        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[edge], &rooks);
         assert_eq!(n, 1);
-        assert!((pieces[0].0 .0 - 0.125).abs() < 1e-12 && (pieces[0].0 .1 - 0.5).abs() < 1e-12);
-        assert!((pieces[0].1 - 1.0).abs() < 1e-12);
+        assert!((pieces[0].centroid.0 - 0.125).abs() < 1e-12 && (pieces[0].centroid.1 - 0.5).abs() < 1e-12);
+        assert!((pieces[0].share - 1.0).abs() < 1e-12);
+        for (&(s, t), (a, b)) in pieces[0].origins.iter().zip(rooks) {
+            assert!((s - (0.125 + 0.25 * a)).abs() < 1e-12 && (t - (0.5 + b)).abs() < 1e-12);
+        }
         // A slot between two covers: the strip between them.
         let other = counter_clockwise([(-1.0, 0.0), (0.1, 0.0), (0.1, 1.0), (-1.0, 1.0)]);
-        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[edge, other]);
+        let (pieces, n) = free_pieces(0.0, 1.0, 0.0, 1.0, &[edge, other], &rooks);
         assert_eq!(n, 1);
-        assert!((pieces[0].0 .0 - 0.175).abs() < 1e-12);
+        assert!((pieces[0].centroid.0 - 0.175).abs() < 1e-12);
         // Wholly covered: none.
-        assert_eq!(free_pieces(0.3, 0.9, 0.0, 1.0, &[edge]).1, 0);
+        assert_eq!(free_pieces(0.3, 0.9, 0.0, 1.0, &[edge], &rooks).1, 0);
     }
 }

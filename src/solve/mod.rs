@@ -249,20 +249,18 @@ struct SurfaceInfo {
 }
 
 /// An element-centre receiver whose element a cover's edge crosses: it gets light on its
-/// free share only, seen from its rays' origins outside the covers.
+/// free share only, piece by piece of its free part.
 #[derive(Clone, Copy, Debug)]
 struct Straddle {
     /// Its receiver within the surface (row * columns + column).
     receiver: u32,
     /// The share of its element no cover takes.
     free: f64,
-    /// For k ray targets (index k - 1), bit q: the origin of target q's rays is covered.
-    covered: [u8; 4],
-    /// A point of its free part, in the surface's (s, t): where its rays start when every
-    /// origin is covered (an element in a narrow slot between two blocks).
-    free_point: (f64, f64),
-    /// Where its form factors are taken: the centroids (s, t) of the convex pieces of its
-    /// free part, with their shares of it (`contact::free_pieces`).
+    /// The convex pieces of its free part, in the surface's (s, t) (`contact::free_pieces`):
+    /// each takes its form factors at its centroid and sees the shooter from its own ray
+    /// origins, and counts by its share. (One visibility for the whole element let an L's
+    /// arm in a block's shadow borrow the light of the arm beside the lit face: the 2k
+    /// room's floor at the short block's corner was 38% too bright in direct light.)
     pieces: [contact::Piece; contact::FREE_PIECES],
     piece_count: u8,
 }
@@ -270,14 +268,18 @@ struct Straddle {
 /// `pieces_of` for a receiver that straddles no cover's edge.
 const NO_STRADDLE: u32 = u32::MAX;
 
-/// The straddling receivers of a surface of element centres (`covers` in its (s, t)).
-fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<Straddle> {
+/// The straddling receivers of a surface of element centres (`covers` in its (s, t)), for
+/// shots of `rays` ray targets.
+fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2], rays: u8) -> Vec<Straddle> {
     let mut out = Vec::new();
     if covers.is_empty() || !sm.has_elements || sm.vertex_receivers {
         return out;
     }
     let (cols, rows) = sm.element_grid();
     let (w, h) = (1.0 / f64::from(cols), 1.0 / f64::from(rows));
+    let k = usize::from(rays.clamp(1, 4));
+    let offsets = visibility::origin_offsets(k);
+    let samples = &offsets[..k];
     for j in 0..rows {
         for i in 0..cols {
             let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
@@ -285,24 +287,18 @@ fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<Straddle> {
             if free <= 1e-9 || free >= 1.0 - 1e-9 {
                 continue;
             }
-            let mut covered = [0u8; 4];
-            for (k, bits) in covered.iter_mut().enumerate() {
-                for (q, (a, b)) in visibility::origin_offsets(k + 1)[..=k].iter().enumerate() {
-                    if contact::is_covered(sm.receiver_s(i) + a * w, sm.receiver_t(j) + b * h, covers) {
-                        *bits |= 1 << q;
-                    }
-                }
-            }
-            let free_point = match contact::uncovered(s0, s0 + w, t0, t0 + h, covers) {
-                contact::Uncovered::Part { vertices, count, .. } => contact::centroid(&vertices[..count]),
-                contact::Uncovered::Whole => (sm.receiver_s(i), sm.receiver_t(j)),
-            };
-            let (mut pieces, mut piece_count) = contact::free_pieces(s0, s0 + w, t0, t0 + h, covers);
+            let (mut pieces, mut piece_count) = contact::free_pieces(s0, s0 + w, t0, t0 + h, covers, samples);
             if piece_count == 0 {
-                (pieces[0], piece_count) = ((free_point, 1.0), 1);
+                // Next to nothing free, but some: the part beyond one edge.
+                let free_point = match contact::uncovered(s0, s0 + w, t0, t0 + h, covers) {
+                    contact::Uncovered::Part { vertices, count, .. } => contact::centroid(&vertices[..count]),
+                    contact::Uncovered::Whole => (sm.receiver_s(i), sm.receiver_t(j)),
+                };
+                pieces[0] = contact::Piece { centroid: free_point, share: 1.0, origins: [free_point; 4] };
+                piece_count = 1;
             }
             let receiver = sm.receiver(i, j) as u32 - sm.first_receiver;
-            out.push(Straddle { receiver, free, covered, free_point, pieces, piece_count: piece_count as u8 });
+            out.push(Straddle { receiver, free, pieces, piece_count: piece_count as u8 });
         }
     }
     out
@@ -575,7 +571,7 @@ impl<'m> Solver<'m> {
         let occluders = Occluders::new(mesh);
         for (r, info) in surfaces.iter_mut().enumerate() {
             info.covers = contact::covers(occluders.bvh(), r, scale);
-            info.straddles = straddles(&mesh.surfaces[r], &info.covers);
+            info.straddles = straddles(&mesh.surfaces[r], &info.covers, scene.solve.shadow_rays);
         }
         let mut solver = Solver {
             mesh,
@@ -1651,13 +1647,17 @@ impl ShotContext<'_> {
                 View::Trace => self.trace(sm, &tile, candidates, &rec.targets, &mut vis, &mut cache),
             }
             // Receivers whose elements a cover's edge crosses: light on their free share,
-            // seen from their rays' origins outside the covers (`pieces_of`: which
-            // straddle each receiver of the tile is, if one).
+            // piece by piece (`pieces_of`: which straddle each receiver of the tile is, if
+            // one).
             let mut pieces_of = [[NO_STRADDLE; LANES]; LANES];
             let straddled = !self.coarse
                 && !info.straddles.is_empty()
                 && !matches!(view, View::Blocked)
-                && self.straddle(info, band, &tile, cols, &mut vis, &mut pieces_of);
+                && self.straddle(info, band, &tile, cols, &mut pieces_of);
+            let list = match view {
+                View::Partial(k) if k <= MAX_TILE_SHADOWS => Vec16::Some(&buffer[..k]),
+                _ => Vec16::All,
+            };
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
@@ -1701,26 +1701,33 @@ impl ShotContext<'_> {
                         (straddled && k != NO_STRADDLE).then(|| &info.straddles[k as usize])
                     };
                     // A straddling element takes its form factors at the centroids of the
-                    // pieces of its free part, weighted by their shares: its centre may lie
-                    // under a cover, behind the plane of a face that lights the free part
-                    // (the floor of a slot between two blocks), and around a cover's corner
-                    // one point cannot stand for both arms of the L. A row evaluates once
-                    // per piece of its most divided element.
+                    // pieces of its free part, and its visibility from each piece's ray
+                    // origins, weighted by their shares: its centre may lie under a cover,
+                    // behind the plane of a face that lights the free part (the floor of a
+                    // slot between two blocks), and around a cover's corner one point
+                    // cannot stand for both arms of the L. A row evaluates once per piece
+                    // of its most divided element.
                     let most = (0..LANES).filter_map(pieces).map(|st| usize::from(st.piece_count)).max().unwrap_or(0);
                     for piece in 0..most.max(1) {
                         let (mut xp, mut yp, mut box_p) = (x, y, row_box);
                         let mut weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
+                        let mut vp = *vr;
                         for l in 0..LANES {
                             let Some(st) = pieces(l) else { continue };
                             let count = usize::from(st.piece_count);
-                            let ((fs, ft), w) = st.pieces[piece.min(count - 1)];
+                            let p = &st.pieces[piece.min(count - 1)];
+                            let (fs, ft) = p.centroid;
                             xp[l] = fs * info.sx + ft * info.tx;
                             yp[l] = ft * info.ty;
                             box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
                             // On its free share only.
-                            weight[l] = if piece < count { w * st.free } else { 0.0 };
+                            weight[l] = if piece < count { p.share * st.free } else { 0.0 };
+                            let v = self.piece_visibility(sm, rec, &view, list, p, &mut cache);
+                            for (target, v) in vp.iter_mut().zip(v) {
+                                target[l] = v;
+                            }
                         }
-                        let (x, y, row_box) = (&xp, &yp, &box_p);
+                        let (x, y, row_box, vr) = (&xp, &yp, &box_p, &vp);
                         // The light the row's receivers at local (x, y) get (before their
                         // free shares).
                         let mut part = [[0.0f64; LANES]; 3];
@@ -1871,10 +1878,7 @@ impl ShotContext<'_> {
     }
 
     /// For the receivers of `tile` whose elements a cover's edge crosses (`info.straddles`):
-    /// which straddle each is, into `pieces_of`, and the visibility of each target whose
-    /// ray origin is covered replaced by the mean of those whose origins are not, or where
-    /// none is, by the rays from a point of the free part (against the surface's shadows;
-    /// where its rays are traced, the origins' answer stands). Whether there were any.
+    /// which straddle each is, into `pieces_of`. Whether there were any.
     #[inline(always)]
     fn straddle(
         &self,
@@ -1882,50 +1886,55 @@ impl ShotContext<'_> {
         band: &Band,
         tile: &Tile,
         cols: u32,
-        vis: &mut [[[f64; LANES]; 4]; LANES],
         pieces_of: &mut [[u32; LANES]; LANES],
     ) -> bool {
-        let count = self.shooter.sample_count.clamp(1, 4);
         let mut any = false;
-        for (r, vr) in vis.iter_mut().enumerate().take(band.rows as usize) {
+        for (r, row) in pieces_of.iter_mut().enumerate().take(band.rows as usize) {
             let first = (band.row0 + r as u32) * cols + tile.col0;
             let from = info.straddles.partition_point(|x| x.receiver < first);
             for (k, st) in info.straddles[from..].iter().take_while(|x| x.receiver < first + tile.ncol).enumerate() {
-                let l = (st.receiver - first) as usize;
+                row[(st.receiver - first) as usize] = (from + k) as u32;
                 any = true;
-                pieces_of[r][l] = (from + k) as u32;
-                let covered = st.covered[count - 1];
-                let (mut sum, mut seen) = (0.0, 0u8);
-                for (q, target) in vr.iter().enumerate().take(count) {
-                    if covered & (1 << q) == 0 {
-                        sum += target[l];
-                        seen += 1;
-                    }
-                }
-                if seen > 0 && usize::from(seen) < count {
-                    for (q, target) in vr.iter_mut().enumerate().take(count) {
-                        if covered & (1 << q) != 0 {
-                            target[l] = sum / f64::from(seen);
-                        }
-                    }
-                } else if seen == 0 {
-                    // Every origin is under a cover, whose surface blocks its rays: the
-                    // rays start from a point of the free part instead, tested against
-                    // all the surface's shadows (the point may lie outside the tile's
-                    // origins; a surface whose rays are traced keeps the origins' answer).
-                    let rec = &self.receiving[band.surface as usize];
-                    if !rec.trace {
-                        let (s, t) = st.free_point;
-                        let shadows = &rec.shadows;
-                        for (q, target) in vr.iter_mut().enumerate().take(count) {
-                            let blocked = shadows.iter().any(|sh| usize::from(sh.target) == q && sh.contains(s, t));
-                            target[l] = if blocked { 0.0 } else { 1.0 };
-                        }
-                    }
-                }
             }
         }
         any
+    }
+
+    /// A straddling receiver's visibility of each target from piece `piece` of its free
+    /// part: its rays leave from the piece's origins (tested against the tile's shadows
+    /// `list`, or traced where the surface's rays are).
+    #[inline(always)]
+    fn piece_visibility(
+        &self,
+        sm: &SurfaceMesh,
+        rec: &Receiving,
+        view: &View,
+        list: Vec16,
+        piece: &contact::Piece,
+        cache: &mut Option<u32>,
+    ) -> [f64; 4] {
+        let mut v = [1.0; 4];
+        let count = self.shooter.sample_count.clamp(1, 4);
+        for (q, vq) in v.iter_mut().enumerate().take(count) {
+            let (s, t) = piece.origins[q];
+            let blocked = match (view, list) {
+                (View::Clear, _) => false,
+                (View::Blocked, _) => true,
+                (View::Trace, _) => {
+                    let origin = [sm.shape.point(s, t)];
+                    visibility::unblocked_fraction(self.mesh, &rec.candidates, &origin, rec.targets[q], cache) <= 0.5
+                }
+                (View::Partial(_), Vec16::Some(ix)) => ix.iter().any(|&k| {
+                    let sh = &rec.shadows[usize::from(k)];
+                    usize::from(sh.target) == q && sh.contains(s, t)
+                }),
+                (View::Partial(_), Vec16::All) => {
+                    rec.shadows.iter().any(|sh| usize::from(sh.target) == q && sh.contains(s, t))
+                }
+            };
+            *vq = if blocked { 0.0 } else { 1.0 };
+        }
+        v
     }
 
     /// Whether a tile is far enough from the shooter, for its size, to interpolate its
