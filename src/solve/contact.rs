@@ -210,9 +210,9 @@ pub struct Piece {
     pub centroid: (f64, f64),
     /// Its share of the free area.
     pub share: f64,
-    /// Where its rays leave, one per ray target (the first `samples.len()` of
-    /// [`free_pieces`]): the pattern over its bounding box, each point outside the piece
-    /// pulled towards the centroid until inside.
+    /// Where its rays leave, one per ray target: the first `samples.len()` the pattern
+    /// [`free_pieces`] was given, over the piece's bounding box, each point outside the
+    /// piece pulled towards the centroid until inside; the rest the centroid.
     pub origins: [(f64, f64); 4],
 }
 

@@ -1720,11 +1720,16 @@ impl ShotContext<'_> {
                             xp[l] = fs * info.sx + ft * info.tx;
                             yp[l] = ft * info.ty;
                             box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
-                            // On its free share only.
-                            weight[l] = if piece < count { p.share * st.free } else { 0.0 };
-                            let v = self.piece_visibility(sm, rec, &view, list, p, &mut cache);
-                            for (target, v) in vp.iter_mut().zip(v) {
-                                target[l] = v;
+                            // On its free share only (an element of fewer pieces repeats its
+                            // last, at no weight).
+                            if piece < count {
+                                weight[l] = p.share * st.free;
+                                let v = self.piece_visibility(sm, rec, &view, list, p, &mut cache);
+                                for (target, v) in vp.iter_mut().zip(v) {
+                                    target[l] = v;
+                                }
+                            } else {
+                                weight[l] = 0.0;
                             }
                         }
                         let (x, y, row_box, vr) = (&xp, &yp, &box_p, &vp);
