@@ -1082,3 +1082,31 @@ fn a_floor_element_around_a_boxs_corner_gets_the_light_of_each_arm_as_that_arm_s
         assert!(off.abs() < 0.18, "corner ({x0}, {z0}): element {got:.5}, exact {expected:.5}, {:+.1}%", 100.0 * off);
     }
 }
+
+#[test]
+fn a_patch_shot_whole_sends_its_light_from_where_its_light_is() {
+    // A wall lit by a lamp in front of its top, seen from a parallel surface 4 wall
+    // sizes away: the wall's elements shoot as one block (it is at least `NEAR` block
+    // sizes away), which sent their mean radiosity from the block's centre, so the far
+    // surface (facing the wall from above its middle) saw the wall's bright top, the
+    // part nearer to it, no brighter than the rest. The block now shoots from its
+    // light's centroid, which is exact to first order in the form factor's variation
+    // over the block. Against the same wall as 8 x 8 patches, each shooting alone:
+    // within 1.5% (measured -1.0%: the second order; before, -3.3%).
+    let far = |wall: &str| {
+        let scene = scene(&format!(
+            "gn_material w radiosity reflect 0.8 0.8 0.8\n\
+             gn_material r radiosity reflect 0.5 0.5 0.5\n\
+             gn_material lamp radiosity reflect 0 0 0 emission 100 100 100\n\
+             gn_model wall recsurface {{{{0 0 0}} {{1 0 0}} {{0 1 0}}}} {wall} material w\n\
+             gn_model lamp recsurface {{{{0.4 0.9 0.3}} {{0.4 1.0 0.3}} {{0.6 0.9 0.3}}}} material lamp\n\
+             gn_model far recsurface {{{{0 0.5 4}} {{0 1.5 4}} {{1 0.5 4}}}} subdivide 4 4 material r\n\
+             gn_camera c eye 0.5 0.5 8 lookat 0.5 0.5 0 shadows 0\n\
+             gn_render c threshold 0.00001\n"
+        ));
+        face_mean(&scene, "far")
+    };
+    let (whole, alone) = (far("subdivide 1 1 elements 8 8"), far("subdivide 8 8"));
+    let off = (whole - alone) / alone;
+    assert!(alone > 0.0 && off.abs() < 0.015, "far surface {whole} with the wall's elements, {alone} with its patches");
+}

@@ -808,10 +808,15 @@ impl<'m> Solver<'m> {
                 let (j0, j1) = (b * n / parts_t, (b + 1) * n / parts_t);
                 for a in 0..parts_s {
                     let (i0, i1) = (a * m / parts_s, (a + 1) * m / parts_s);
-                    let mut sum = DVec3::ZERO;
+                    let (mut sum, mut weight, mut moment_s, mut moment_t) = (DVec3::ZERO, 0.0, 0.0, 0.0);
                     for j in j0..j1 {
                         for i in i0..i1 {
-                            sum += unshot_of(i, j);
+                            let u = unshot_of(i, j);
+                            sum += u;
+                            let w = u.element_sum();
+                            weight += w;
+                            moment_s += w * (f64::from(i) + 0.5);
+                            moment_t += w * (f64::from(j) + 0.5);
                         }
                     }
                     let mean = sum / f64::from((i1 - i0) * (j1 - j0));
@@ -837,6 +842,7 @@ impl<'m> Solver<'m> {
                         center: p(cs, ct),
                         area,
                     };
+                    let mut cut = false;
                     if !covers.is_empty() {
                         // In the surface's (s, t): its light leaves from its uncovered part.
                         let (u, v) = (f64::from(sm.u), f64::from(sm.v));
@@ -863,9 +869,29 @@ impl<'m> Solver<'m> {
                                 block.center = sm.shape.point(ca, cb);
                                 block.area = area * ratio;
                                 block.power = mean * omega / ratio;
+                                cut = true;
                             }
                             contact::Uncovered::Whole => {}
                         }
+                    }
+                    // A block of several elements, shot whole from rows at least `NEAR` of
+                    // its sizes away, sends its light from where its light is: moved by its
+                    // light's centroid. To first order in the form factor's variation over
+                    // the block, that is the light of its elements one by one (the light of
+                    // y is B(y) f(y), f(y) ~ f(c) (1 + g.(y - c)): the sum is B A f(c) (1 +
+                    // g.d), d the light's centroid less c), where its mean from its centre
+                    // missed the g.d term: when a block's brighter part is also the nearer
+                    // (a wall's top, seen from the ceiling), too little. Not for a block a
+                    // cover cuts (its shape is its free part), nor for mixed signs of unshot
+                    // light past the block's edge (overshooting).
+                    if (i1 - i0) * (j1 - j0) > 1 && !cut && weight > 0.0 {
+                        let ds = (moment_s / weight / f64::from(m) - cs).clamp(-(s1 - s0) / 2.0, (s1 - s0) / 2.0);
+                        let dt = (moment_t / weight / f64::from(n) - ct).clamp(-(t1 - t0) / 2.0, (t1 - t0) / 2.0);
+                        let shift = ds * es + dt * et;
+                        for v in &mut block.shape[..4] {
+                            *v += shift;
+                        }
+                        block.center += shift;
                     }
                     size = size.max(block.size);
                     shot.blocks.push(block);
