@@ -355,7 +355,8 @@ impl Receiving {
 /// A block of the shooting patch's elements, shooting as one polygon.
 #[derive(Clone, Copy, Debug)]
 struct Block {
-    /// The polygon its light leaves from: its corners (the first four), or where a
+    /// The polygon its light leaves from: its corners (the first four; for a block of
+    /// several elements, moved by its light's centroid less its centre), or where a
     /// surface lies on part of it (`contact`), the part beyond that surface's edge
     /// (`shape[..shape_len]`).
     shape: [DVec3; contact::PART_VERTICES],
@@ -882,8 +883,9 @@ impl<'m> Solver<'m> {
                     // g.d), d the light's centroid less c), where its mean from its centre
                     // missed the g.d term: when a block's brighter part is also the nearer
                     // (a wall's top, seen from the ceiling), too little. Not for a block a
-                    // cover cuts (its shape is its free part), nor for mixed signs of unshot
-                    // light past the block's edge (overshooting).
+                    // cover cuts (its shape is its free part). The centroid is of the light
+                    // summed over channels, and kept within the block (overshooting leaves
+                    // unshot light of both signs, whose centroid can lie outside).
                     if (i1 - i0) * (j1 - j0) > 1 && !cut && weight > 0.0 {
                         let ds = (moment_s / weight / f64::from(m) - cs).clamp(-(s1 - s0) / 2.0, (s1 - s0) / 2.0);
                         let dt = (moment_t / weight / f64::from(n) - ct).clamp(-(t1 - t0) / 2.0, (t1 - t0) / 2.0);
