@@ -1019,8 +1019,8 @@ fn a_box_face_gets_the_light_of_the_floor_beside_it_wherever_the_floor_elements_
 
 #[test]
 fn a_floor_element_around_a_boxs_corner_gets_the_light_of_each_arm_as_that_arm_sees_the_lamp() {
-    // Around a box's corner a floor element's free part is an L; with a lamp low beside
-    // the box one arm lies in the box's shadow and the other is lit. The element took one
+    // Around a box's corner a floor element's free part is an L; with a lamp off to one
+    // side of the box one arm lies in the box's shadow and the other is lit. The element took one
     // visibility for both arms, from its ray origins outside the box (in the Graphics Gems
     // room a floor element at the short block's corner was 38% too bright in direct
     // light). Each arm now sees the lamp from its own origins. Against the exact direct
