@@ -1659,6 +1659,11 @@ impl ShotContext<'_> {
             } else {
                 self.classify(sm, &tile, shadows, &mut buffer)
             };
+            // The shadows that meet the tile, where `classify` listed them.
+            let list = match view {
+                View::Partial(k) if k <= MAX_TILE_SHADOWS => Vec16::Some(&buffer[..k]),
+                _ => Vec16::All,
+            };
             // Per row: the visibility of each lane's rays, per target (stratum).
             let mut vis = [[[1.0f64; LANES]; 4]; LANES];
             match view {
@@ -1668,10 +1673,7 @@ impl ShotContext<'_> {
                         *row = [[0.0; LANES]; 4];
                     }
                 }
-                View::Partial(k) => {
-                    let list = if k <= MAX_TILE_SHADOWS { Vec16::Some(&buffer[..k]) } else { Vec16::All };
-                    self.shade(sm, &tile, shadows, list, &mut vis);
-                }
+                View::Partial(_) => self.shade(sm, &tile, shadows, list, &mut vis),
                 View::Trace => self.trace(sm, &tile, candidates, &rec.targets, &mut vis, &mut cache),
             }
             // Receivers whose elements a cover's edge crosses: light on their free share,
@@ -1682,10 +1684,6 @@ impl ShotContext<'_> {
                 && !info.straddles.is_empty()
                 && !matches!(view, View::Blocked)
                 && self.straddle(info, band, &tile, cols, &mut pieces_of);
-            let list = match view {
-                View::Partial(k) if k <= MAX_TILE_SHADOWS => Vec16::Some(&buffer[..k]),
-                _ => Vec16::All,
-            };
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
@@ -1950,20 +1948,14 @@ impl ShotContext<'_> {
         let count = self.shooter.sample_count.clamp(1, 4);
         for (q, vq) in v.iter_mut().enumerate().take(count) {
             let (s, t) = piece.origins[q];
-            let blocked = match (view, list) {
-                (View::Clear, _) => false,
-                (View::Blocked, _) => true,
-                (View::Trace, _) => {
+            let blocked = match view {
+                View::Clear => false,
+                View::Blocked => true,
+                View::Trace => {
                     let origin = [sm.shape.point(s, t)];
                     visibility::unblocked_fraction(self.mesh, &rec.candidates, &origin, rec.targets[q], cache) <= 0.5
                 }
-                (View::Partial(_), Vec16::Some(ix)) => ix.iter().any(|&k| {
-                    let sh = &rec.shadows[usize::from(k)];
-                    usize::from(sh.target) == q && sh.contains(s, t)
-                }),
-                (View::Partial(_), Vec16::All) => {
-                    rec.shadows.iter().any(|sh| usize::from(sh.target) == q && sh.contains(s, t))
-                }
+                View::Partial(_) => list.blocks(&rec.shadows, s, t, q as u8),
             };
             *vq = if blocked { 0.0 } else { 1.0 };
         }
@@ -2186,15 +2178,7 @@ impl ShotContext<'_> {
         list: Vec16,
         vis: &mut [[[f64; LANES]; 4]; LANES],
     ) {
-        let blocked = |s: f64, t: f64, target: u8| -> bool {
-            match list {
-                Vec16::Some(ix) => ix.iter().any(|&k| {
-                    let sh = &shadows[k as usize];
-                    sh.target == target && sh.contains(s, t)
-                }),
-                Vec16::All => shadows.iter().any(|sh| sh.target == target && sh.contains(s, t)),
-            }
-        };
+        let blocked = |s: f64, t: f64, target: u8| list.blocks(shadows, s, t, target);
         let (nc, nr) = (tile.ncol as usize, tile.nrow as usize);
         if sm.has_elements {
             // Per target, the row's ray origins.
@@ -2437,6 +2421,19 @@ enum View {
 enum Vec16<'a> {
     Some(&'a [u16]),
     All,
+}
+
+impl Vec16<'_> {
+    /// Whether a shadow for `target` among these (of `shadows`) holds (s, t): the ray from
+    /// there to that target is blocked.
+    #[inline(always)]
+    fn blocks(self, shadows: &[Shadow], s: f64, t: f64, target: u8) -> bool {
+        let hit = |sh: &Shadow| sh.target == target && sh.contains(s, t);
+        match self {
+            Vec16::Some(ix) => ix.iter().any(|&k| hit(&shadows[usize::from(k)])),
+            Vec16::All => shadows.iter().any(hit),
+        }
+    }
 }
 
 /// A block of receivers: columns `col0 .. col0 + ncol`, rows `row0 .. row0 + nrow`.
