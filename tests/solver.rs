@@ -221,6 +221,44 @@ fn rays_touching_shared_edges_are_not_blocked() {
 }
 
 #[test]
+fn rays_from_a_faces_edge_pass_the_rim_of_a_face_that_stands_a_hair_in_front_of_it() {
+    // A face lit from above and in front, with a black face across its top edge (a box's
+    // top) that overhangs it by 2e-4 of its size, as the Graphics Gems room's rounded
+    // coordinates make the short block's top overhang a side by 0.2 mm. Rays from the
+    // seam itself (plain patches' corners, vertex receivers) passed under that rim: the
+    // top row lost most of its light, the face's mean 13.8% (plain) and 14.8% (vertices).
+    // Each kind of receiver must now be within 0.5% of the exact mean form factor (an
+    // unoccluded view: every point sees all of the lamp; measured -0.06%, +0.12%, -0.06%).
+    let lamp =
+        [DVec3::new(-1.0, 2.0, 0.2), DVec3::new(2.0, 2.0, 0.2), DVec3::new(2.0, 2.0, 2.0), DVec3::new(-1.0, 2.0, 2.0)];
+    let n = 200;
+    let exact = (0..n * n)
+        .map(|k| {
+            let (x, y) = ((f64::from(k % n) + 0.5) / f64::from(n), (f64::from(k / n) + 0.5) / f64::from(n));
+            point_to_polygon(DVec3::new(x, y, 0.0), DVec3::Z, &lamp, DVec3::NEG_Y)
+        })
+        .sum::<f64>()
+        / f64::from(n * n);
+    for receivers in ["subdivide 5 5", "subdivide 1 1 elements 5 5 receivers vertices", "subdivide 1 1 elements 5 5"] {
+        let scene = scene(&format!(
+            "gn_material lamp radiosity reflect 0 0 0 emission 1 1 1\n\
+             gn_material grey radiosity reflect 0.5 0.5 0.5\n\
+             gn_material black radiosity reflect 0 0 0\n\
+             gn_model lamp recsurface {{{{-1 2 0.2}} {{2 2 0.2}} {{-1 2 2}}}} material lamp\n\
+             gn_model face recsurface {{{{0 0 0}} {{1 0 0}} {{0 1 0}}}} {receivers} material grey\n\
+             gn_model top recsurface {{{{0 1 -1}} {{0 1 0.0002}} {{1 1 -1}}}} material black\n\
+             gn_camera c eye 0.5 0.5 5 lookat 0.5 0.5 0 shadows 4\n\
+             gn_render c\n"
+        ));
+        let mesh = Mesh::new(&scene);
+        let mut solver = Solver::new(&scene, &mesh);
+        solver.shoot(0);
+        let f = mesh.surface_mean(1, solver.radiosity()).x / 0.5;
+        assert!(((f - exact) / exact).abs() < 0.005, "{receivers}: mean form factor {f}, exact {exact}");
+    }
+}
+
+#[test]
 fn reciprocity_holds_for_random_patch_pairs() {
     // A_i F_ij = A_j F_ji, with F_ij integrated over patch i by the midpoint rule.
     let mut seed = 0x9e37_79b9_7f4a_7c15u64;
@@ -859,6 +897,55 @@ fn a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho() {
         let off = (total - expected).abs() / expected;
         assert!(off < tolerance, "elements {elements}: sum(A B) off by {:.4}%", 100.0 * off);
     }
+}
+
+#[test]
+fn coarse_shots_leave_the_floor_under_a_block_dark() {
+    // Late shots (the last 2% of the light) are received at patch quarters, each quarter's
+    // value standing for its elements. On a floor with blocks on it, a quarter's centre
+    // under a block left the free elements of its quarter dark, and one beside a block
+    // lit the elements under it: in the benchmark's open room, floor elements beside the
+    // tall block moved by up to 12% when another surface's patches changed (and so when
+    // coarse shots began), and by 0.1% without coarse shots. A surface that others lie on
+    // now receives coarse shots at its elements, as fine ones. The elements wholly under
+    // a block must stay dark (each sees every shooter through the block): in this closed
+    // room they reached 0.42% of the floor's mean radiosity; now 0.
+    let scene = closed_gems_room(true);
+    let mesh = Mesh::new(&scene);
+    let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+    assert!(solution.stats.shots > 0 && mesh.patch_count() >= 100, "a room with coarse shots");
+    // The blocks' footprints in (x, z), corners in order (benches/scenes/gems-room-2k-e4.gn).
+    let footprints = [
+        [(53.104, 64.104), (109.36, 96.604), (76.896, 152.896), (20.604, 120.396)],
+        [(134.104, 67.104), (190.396, 99.604), (157.896, 155.896), (101.604, 123.396)],
+    ];
+    let inside = |(x, z): (f64, f64), q: &[(f64, f64); 4]| {
+        (0..4).all(|k| {
+            let ((x0, z0), (x1, z1)) = (q[k], q[(k + 1) % 4]);
+            (x1 - x0) * (z - z0) - (z1 - z0) * (x - x0) > 0.0
+        })
+    };
+    let floor = &mesh.surfaces[1];
+    assert_eq!(scene.surfaces[1].name, "floor");
+    let (cols, rows) = floor.element_grid();
+    let (mut under, mut count, mut total) = (0.0f64, 0, 0.0);
+    for j in 0..rows {
+        for i in 0..cols {
+            // The floor's s runs along z (216 x 215 cm), t along x.
+            let corner =
+                |a: u32, b: u32| (216.0 * f64::from(b) / f64::from(rows), 215.0 * f64::from(a) / f64::from(cols));
+            let b = solution.receiver_radiosity[floor.receiver(i, j)].x;
+            total += b;
+            let corners = [corner(i, j), corner(i + 1, j), corner(i + 1, j + 1), corner(i, j + 1)];
+            if footprints.iter().any(|q| corners.iter().all(|&c| inside(c, q))) {
+                under = under.max(b);
+                count += 1;
+            }
+        }
+    }
+    let mean = total / f64::from(cols * rows);
+    assert!(count >= 10, "{count} elements wholly under the blocks");
+    assert!(under <= 1e-3 * mean, "an element under a block has radiosity {under}, the floor's mean {mean}");
 }
 
 /// A lit room with a box standing on its floor from x = `x0` to `x1` (z 0.4 to 0.6, 0.25

@@ -28,6 +28,14 @@ use crate::scene::Scene;
 /// the other surface's plane), and its shadow rays do not start inside the other one.
 pub const EDGE_INSET: f64 = 1e-4;
 
+/// Shadow rays from a receiver on a surface's edge (a vertex receiver, or a plain
+/// patch's corner) leave this fraction of a cell inside it. The surface across the seam
+/// may stand a hair in front of this one's plane (the Gems room's blocks are rounded to
+/// 0.04 mm: the top of the short block overhangs a face by 0.2 mm), and rays from the
+/// seam itself then pass under that rim: the face's top row of plain patches lost half
+/// of the light from the ceiling and the left wall.
+pub const RAY_EDGE_INSET: f64 = 0.125;
+
 /// One surface's place in the mesh.
 #[derive(Clone, Debug)]
 pub struct SurfaceMesh {
@@ -148,6 +156,19 @@ impl SurfaceMesh {
         receiver_coord(self.vertex_receivers, j, self.element_grid().1)
     }
 
+    /// Where the shadow rays of receiver column `i` leave, along P0->P1: the receiver,
+    /// or for a vertex on the surface's edge, `RAY_EDGE_INSET` of an element inside.
+    #[inline]
+    pub fn ray_s(&self, i: u32) -> f64 {
+        ray_coord(self.vertex_receivers, i, self.element_grid().0)
+    }
+
+    /// As [`SurfaceMesh::ray_s`], along P0->P2.
+    #[inline]
+    pub fn ray_t(&self, j: u32) -> f64 {
+        ray_coord(self.vertex_receivers, j, self.element_grid().1)
+    }
+
     /// Where receiver (i, j) is.
     #[inline]
     pub fn receiver_point(&self, i: u32, j: u32) -> DVec3 {
@@ -160,6 +181,18 @@ fn cell_at(cols: u32, rows: u32, s: f64, t: f64) -> (u32, u32) {
     let i = ((s * f64::from(cols)) as u32).min(cols - 1);
     let j = ((t * f64::from(rows)) as u32).min(rows - 1);
     (i, j)
+}
+
+/// Coordinate of receiver `i`'s ray origin along a side of `cells` cells.
+#[inline]
+fn ray_coord(at_vertices: bool, i: u32, cells: u32) -> f64 {
+    let cells = f64::from(cells);
+    if at_vertices {
+        let inset = RAY_EDGE_INSET / cells;
+        (f64::from(i) / cells).clamp(inset, 1.0 - inset)
+    } else {
+        (f64::from(i) + 0.5) / cells
+    }
 }
 
 /// Coordinate of receiver `i` along a side of `cells` cells.

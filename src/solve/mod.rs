@@ -246,6 +246,11 @@ struct SurfaceInfo {
     covers: Vec<contact::Quad2>,
     /// Its element-centre receivers whose elements a cover's edge crosses, by receiver.
     straddles: Vec<Straddle>,
+    /// The same for its coarse receivers (patch quarters, `coarse_grid`), and per element
+    /// the share of its quarter's light a coarse shot gives it (`coarse_straddles`;
+    /// empty: all alike).
+    coarse_straddles: Vec<Straddle>,
+    coarse_weights: Vec<f64>,
 }
 
 /// An element-centre receiver whose element a cover's edge crosses: it gets light on its
@@ -302,6 +307,49 @@ fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2], rays: u8) -> Vec<Strad
         }
     }
     out
+}
+
+/// A coarse shot's view of a surface that others lie on (`covers`): its quarters (of
+/// `coarse`) that a cover's edge crosses, which take their light piece by piece of their
+/// free part as straddling elements do, and per element (of `sm`) its share of its
+/// quarter's light: its free share over the mean of its quarter's elements'. (A quarter
+/// seen from its centre alone went dark if the centre lay under a block, and lit the
+/// elements under a block if not: its elements beside the tall block of the Gems room
+/// were up to 12% off.) No weights if no quarter needs them.
+fn coarse_straddles(
+    sm: &SurfaceMesh,
+    coarse: &SurfaceMesh,
+    covers: &[contact::Quad2],
+    rays: u8,
+) -> (Vec<Straddle>, Vec<f64>) {
+    let straddling = straddles(coarse, covers, rays);
+    if straddling.is_empty() {
+        return (straddling, Vec::new());
+    }
+    let (cols, rows) = sm.element_grid();
+    let (w, h) = (1.0 / f64::from(cols), 1.0 / f64::from(rows));
+    let [m, n] = sm.elements;
+    // In element order (patch by patch, row by row within a patch): (element grid (i, j),
+    // its quarter).
+    let order = (0..sm.v).flat_map(|pj| {
+        (0..sm.u).flat_map(move |pi| (0..n).flat_map(move |b| (0..m).map(move |a| (pi * m + a, pj * n + b))))
+    });
+    let mut free = Vec::with_capacity(sm.element_count());
+    let mut quarter_of = Vec::with_capacity(sm.element_count());
+    let mut quarter = vec![(0.0, 0u32); coarse.receiver_count()];
+    for (i, j) in order {
+        let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
+        let f = contact::free_share(s0, s0 + w, t0, t0 + h, covers);
+        let q = coarse_receiver(sm, coarse, i, j) - coarse.first_receiver as usize;
+        (quarter[q].0, quarter[q].1) = (quarter[q].0 + f, quarter[q].1 + 1);
+        free.push(f);
+        quarter_of.push(q);
+    }
+    for (f, &q) in free.iter_mut().zip(&quarter_of) {
+        let mean = quarter[q].0 / f64::from(quarter[q].1.max(1));
+        *f = if mean > 1e-9 { *f / mean } else { 0.0 };
+    }
+    (straddling, free)
 }
 
 /// `Receiving::polygon_of` for a block no row of the surface refines to, and for one
@@ -555,7 +603,17 @@ impl<'m> Solver<'m> {
             bounds = bounds.union(info.bounds);
         }
         let chunk_elements = (0..n.div_ceil(PATCH_CHUNK)).map(|c| first_element(mesh, c * PATCH_CHUNK)).collect();
+        let scale = bounds.extent().max_element().max(bounds.min.abs().max(bounds.max.abs()).max_element());
+        let occluders = Occluders::new(mesh);
+        for (r, info) in surfaces.iter_mut().enumerate() {
+            info.covers = contact::covers(occluders.bvh(), r, scale);
+            info.straddles = straddles(&mesh.surfaces[r], &info.covers, scene.solve.shadow_rays);
+        }
         let coarse_surfaces = coarse_grid(mesh);
+        for (r, info) in surfaces.iter_mut().enumerate() {
+            (info.coarse_straddles, info.coarse_weights) =
+                coarse_straddles(&mesh.surfaces[r], &coarse_surfaces[r], &info.covers, scene.solve.shadow_rays);
+        }
         let coarse_count = coarse_surfaces.iter().map(SurfaceMesh::receiver_count).sum();
         let mut coarse_bands = Vec::new();
         for (s, sm) in coarse_surfaces.iter().enumerate() {
@@ -567,12 +625,6 @@ impl<'m> Solver<'m> {
                 coarse_bands.push(Band { surface: s as u32, row0, rows: band_rows, start });
                 row0 += band_rows;
             }
-        }
-        let scale = bounds.extent().max_element().max(bounds.min.abs().max(bounds.max.abs()).max_element());
-        let occluders = Occluders::new(mesh);
-        for (r, info) in surfaces.iter_mut().enumerate() {
-            info.covers = contact::covers(occluders.bvh(), r, scale);
-            info.straddles = straddles(&mesh.surfaces[r], &info.covers, scene.solve.shadow_rays);
         }
         let mut solver = Solver {
             mesh,
@@ -624,7 +676,12 @@ impl<'m> Solver<'m> {
     /// Radiosity per receiver so far (patch centres, or element vertices on surfaces
     /// with `elements`).
     pub fn receiver_radiosity(&self) -> Vec<DVec3> {
-        receivers_with_pending(self.mesh, &self.receiver_radiosity, &self.coarse_surfaces, &self.pending)
+        receivers_with_pending(
+            self.mesh,
+            &self.receiver_radiosity,
+            (&self.coarse_surfaces, &self.surfaces),
+            &self.pending,
+        )
     }
 
     /// Unshot radiosity per patch (negative where overshooting sent more than came in).
@@ -947,6 +1004,7 @@ impl<'m> Solver<'m> {
             delta,
             shot: shot.is_some(),
             coarse: coarse.then_some(&self.coarse_surfaces[..]),
+            surfaces: &self.surfaces,
             kernel: self.kernel,
         };
         let u = &mut self.element_unshot;
@@ -1009,8 +1067,12 @@ impl<'m> Solver<'m> {
             receiver_updates: self.receiver_updates,
             stop,
         };
-        let receiver_radiosity =
-            receivers_with_pending(self.mesh, &self.receiver_radiosity, &self.coarse_surfaces, &self.pending);
+        let receiver_radiosity = receivers_with_pending(
+            self.mesh,
+            &self.receiver_radiosity,
+            (&self.coarse_surfaces, &self.surfaces),
+            &self.pending,
+        );
         Solution { radiosity: self.radiosity, receiver_radiosity, stats }
     }
 }
@@ -1046,6 +1108,8 @@ fn surface_info(sm: &SurfaceMesh, reflect: DVec3, emission: DVec3) -> SurfaceInf
         corners,
         bounds: Aabb::from_points(&corners),
         covers: Vec::new(),
+        coarse_straddles: Vec::new(),
+        coarse_weights: Vec::new(),
         straddles: Vec::new(),
     }
 }
@@ -1081,15 +1145,25 @@ fn coarse_receiver(sm: &SurfaceMesh, coarse: &SurfaceMesh, i: u32, j: u32) -> us
 
 /// Per receiver: `radiosity` plus what coarse shots left `pending` (per coarse receiver:
 /// an element centre takes its quarter's, a vertex the mean of the quarters around it).
-fn receivers_with_pending(mesh: &Mesh, radiosity: &Channels, coarse: &[SurfaceMesh], pending: &Channels) -> Vec<DVec3> {
+fn receivers_with_pending(
+    mesh: &Mesh,
+    radiosity: &Channels,
+    (coarse, surfaces): (&[SurfaceMesh], &[SurfaceInfo]),
+    pending: &Channels,
+) -> Vec<DVec3> {
     let mut out = radiosity.to_vec();
     if pending.r.iter().chain(&pending.g).chain(&pending.b).all(|p| *p == 0.0) {
         return out;
     }
-    for (sm, csm) in mesh.surfaces.iter().zip(coarse) {
+    for ((sm, csm), info) in mesh.surfaces.iter().zip(coarse).zip(surfaces) {
         let (cols, rows) = sm.receiver_grid();
         let (ecols, erows) = sm.element_grid();
-        let at = |i: u32, j: u32| pending.get(coarse_receiver(sm, csm, i.min(ecols - 1), j.min(erows - 1)));
+        let weights = &info.coarse_weights;
+        let at = |i: u32, j: u32| {
+            let (i, j) = (i.min(ecols - 1), j.min(erows - 1));
+            let share = if weights.is_empty() { 1.0 } else { weights[sm.element(i, j) - sm.first_element as usize] };
+            pending.get(coarse_receiver(sm, csm, i, j)) * share
+        };
         for j in 0..rows {
             for i in 0..cols {
                 let add = if sm.vertex_receivers {
@@ -1224,8 +1298,10 @@ struct GatherContext<'a> {
     receiving: &'a [Receiving],
     delta: &'a Channels,
     shot: bool,
-    /// A coarse shot: `delta` is per coarse receiver of these surfaces.
+    /// A coarse shot: `delta` is per coarse receiver of these surfaces, and their
+    /// elements take their shares of it (`SurfaceInfo::coarse_weights`).
     coarse: Option<&'a [SurfaceMesh]>,
+    surfaces: &'a [SurfaceInfo],
     /// The instruction set the element loops are compiled for.
     kernel: Kernel,
 }
@@ -1361,10 +1437,22 @@ fn gather_chunk(
                             for j in (b * n).div_ceil(cn)..((b + 1) * n).div_ceil(cn) {
                                 let e = e0 + (j * m) as usize;
                                 let run = e + i0 as usize..e + i1 as usize;
-                                let rows = [&mut ur[run.clone()], &mut ug[run.clone()], &mut ub[run]];
-                                add_constant(rows, inc, &mut sizes);
+                                let weights = &ctx.surfaces[s].coarse_weights;
+                                if weights.is_empty() {
+                                    sum += inc * f64::from(i1 - i0);
+                                    let rows = [&mut ur[run.clone()], &mut ug[run.clone()], &mut ub[run]];
+                                    add_constant(rows, inc, &mut sizes);
+                                } else {
+                                    // A surface others lie on: each element its share.
+                                    let local = run.start + first_element - sm.first_element as usize;
+                                    for (k, &w) in run.clone().zip(&weights[local..]) {
+                                        let v = inc * w;
+                                        sum += v;
+                                        (ur[k], ug[k], ub[k]) = (ur[k] + v.x, ug[k] + v.y, ub[k] + v.z);
+                                        sizes.add(k - run.start, ur[k].abs() + ug[k].abs() + ub[k].abs());
+                                    }
+                                }
                             }
-                            sum += inc * f64::from((i1 - i0) * (((b + 1) * n).div_ceil(cn) - (b * n).div_ceil(cn)));
                         }
                     }
                     size = sizes.total();
@@ -1574,6 +1662,10 @@ impl ReceivingContext<'_> {
             if let Some(weights) = shot.aim_in_front(&sm.shape, self.scale, &mut targets) {
                 rec.weights = weights;
             }
+        } else if sm.has_elements && behind && self.rays > 0 {
+            if let Some((t, weights)) = visibility::strata_in_front(&sm.shape, corners, count as u8) {
+                (targets, rec.weights) = (t, weights);
+            }
         }
         rec.targets = targets;
         rec.targets_local = targets.map(|t| info.frame.local(t));
@@ -1680,10 +1772,10 @@ impl ShotContext<'_> {
             // piece by piece (`pieces_of`: which straddle each receiver of the tile is, if
             // one).
             let mut pieces_of = [[NO_STRADDLE; LANES]; LANES];
-            let straddled = !self.coarse
-                && !info.straddles.is_empty()
+            let straddles = if self.coarse { &info.coarse_straddles } else { &info.straddles };
+            let straddled = !straddles.is_empty()
                 && !matches!(view, View::Blocked)
-                && self.straddle(info, band, &tile, cols, &mut pieces_of);
+                && straddle(straddles, band, &tile, cols, &mut pieces_of);
             let mut ss = [0.0; LANES];
             for (l, s) in ss.iter_mut().enumerate() {
                 *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
@@ -1724,7 +1816,7 @@ impl ShotContext<'_> {
                     let row_box = Aabb::from_points(&[sm.shape.point(ss[0], t), sm.shape.point(s_end, t)]);
                     let pieces = |l: usize| {
                         let k = pieces_of[r][l];
-                        (straddled && k != NO_STRADDLE).then(|| &info.straddles[k as usize])
+                        (straddled && k != NO_STRADDLE).then(|| &straddles[k as usize])
                     };
                     // A straddling element takes its form factors at the centroids of the
                     // pieces of its free part, and its visibility from each piece's ray
@@ -1908,29 +2000,6 @@ impl ShotContext<'_> {
         }
     }
 
-    /// For the receivers of `tile` whose elements a cover's edge crosses (`info.straddles`):
-    /// which straddle each is, into `pieces_of`. Whether there were any.
-    #[inline(always)]
-    fn straddle(
-        &self,
-        info: &SurfaceInfo,
-        band: &Band,
-        tile: &Tile,
-        cols: u32,
-        pieces_of: &mut [[u32; LANES]; LANES],
-    ) -> bool {
-        let mut any = false;
-        for (r, row) in pieces_of.iter_mut().enumerate().take(band.rows as usize) {
-            let first = (band.row0 + r as u32) * cols + tile.col0;
-            let from = info.straddles.partition_point(|x| x.receiver < first);
-            for (k, st) in info.straddles[from..].iter().take_while(|x| x.receiver < first + tile.ncol).enumerate() {
-                row[(st.receiver - first) as usize] = (from + k) as u32;
-                any = true;
-            }
-        }
-        any
-    }
-
     /// A straddling receiver's visibility of each target from piece `piece` of its free
     /// part: its rays leave from the piece's origins (tested against the tile's shadows
     /// `list`, or traced where the surface's rays are).
@@ -2112,12 +2181,7 @@ impl ShotContext<'_> {
             } else {
                 (0.0, 0.0)
             };
-            (
-                sm.receiver_s(tile.col0) - hs,
-                sm.receiver_s(c1) + hs,
-                sm.receiver_t(tile.row0) - ht,
-                sm.receiver_t(r1) + ht,
-            )
+            (sm.ray_s(tile.col0) - hs, sm.ray_s(c1) + hs, sm.ray_t(tile.row0) - ht, sm.ray_t(r1) + ht)
         } else {
             (
                 corner_coord(tile.col0, sm.u),
@@ -2186,11 +2250,11 @@ impl ShotContext<'_> {
             let mut ss = [[0.0; LANES]; 4];
             for (k, row) in ss.iter_mut().enumerate() {
                 for (l, s) in row.iter_mut().enumerate() {
-                    *s = sm.receiver_s(tile.col0 + (l as u32).min(tile.ncol - 1)) + offsets[k].0;
+                    *s = sm.ray_s(tile.col0 + (l as u32).min(tile.ncol - 1)) + offsets[k].0;
                 }
             }
             for (r, vr) in vis.iter_mut().enumerate().take(nr) {
-                let t = sm.receiver_t(tile.row0 + r as u32);
+                let t = sm.ray_t(tile.row0 + r as u32);
                 match list {
                     Vec16::Some(ix) => {
                         for &i in ix {
@@ -2209,9 +2273,9 @@ impl ShotContext<'_> {
             }
         } else if self.rays <= 1 {
             for (r, vr) in vis.iter_mut().enumerate().take(nr) {
-                let t = sm.receiver_t(tile.row0 + r as u32);
+                let t = sm.ray_t(tile.row0 + r as u32);
                 for (c, v) in vr[0].iter_mut().enumerate().take(nc) {
-                    if blocked(sm.receiver_s(tile.col0 + c as u32), t, 0) {
+                    if blocked(sm.ray_s(tile.col0 + c as u32), t, 0) {
                         *v = 0.0;
                     }
                 }
@@ -2258,7 +2322,7 @@ impl ShotContext<'_> {
                     let w = visibility::equal_weights(k);
                     let weights = if shooter.weights[..k].iter().sum::<f64>() > 0.0 { &shooter.weights } else { &w };
                     let offsets = self.origin_offsets(sm);
-                    let (s, t) = (sm.receiver_s(i), sm.receiver_t(j));
+                    let (s, t) = (sm.ray_s(i), sm.ray_t(j));
                     (0..k)
                         .map(|q| {
                             let origin = sm.shape.point(s + offsets[q].0, t + offsets[q].1);
@@ -2297,6 +2361,29 @@ fn band_avx2(ctx: &ShotContext, band: &Band, out: BandSlices, scratch: &mut Tile
 
 /// The eight nodes (xi, eta) of the quadratic serendipity square: corners, then edge
 /// midpoints.
+/// For the receivers of `tile` whose cells a cover's edge crosses (`straddles`, of the
+/// grid being shot: elements, or a coarse shot's quarters): which straddle each is, into
+/// `pieces_of`. Whether there were any.
+#[inline(always)]
+fn straddle(
+    straddles: &[Straddle],
+    band: &Band,
+    tile: &Tile,
+    cols: u32,
+    pieces_of: &mut [[u32; LANES]; LANES],
+) -> bool {
+    let mut any = false;
+    for (r, row) in pieces_of.iter_mut().enumerate().take(band.rows as usize) {
+        let first = (band.row0 + r as u32) * cols + tile.col0;
+        let from = straddles.partition_point(|x| x.receiver < first);
+        for (k, st) in straddles[from..].iter().take_while(|x| x.receiver < first + tile.ncol).enumerate() {
+            row[(st.receiver - first) as usize] = (from + k) as u32;
+            any = true;
+        }
+    }
+    any
+}
+
 const SERENDIPITY: [(f64, f64); LANES] =
     [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (0.0, -1.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)];
 
@@ -2445,12 +2532,12 @@ struct Tile {
     nrow: u32,
 }
 
-/// Parallelogram coordinate of patch-grid vertex `i` of `cells`, moved `CORNER_INSET` of
-/// a patch inside the surface on its edges (so a ray from a corner on a seam does not
-/// start inside the surface across it).
+/// Parallelogram coordinate of patch-grid vertex `i` of `cells`, moved
+/// `mesh::RAY_EDGE_INSET` of a patch inside the surface on its edges (so a ray from a
+/// corner on a seam does not start under the rim of the surface across it).
 fn corner_coord(i: u32, cells: u32) -> f64 {
     let cells = f64::from(cells);
-    let inset = visibility::CORNER_INSET / cells;
+    let inset = crate::mesh::RAY_EDGE_INSET / cells;
     (f64::from(i) / cells).clamp(inset, 1.0 - inset)
 }
 

@@ -43,10 +43,6 @@ pub const T_EPS: f64 = 1e-9;
 /// Hits within this of an occluder's edge (in its s, t coordinates) do not count, so a
 /// ray grazing an edge that two surfaces share is not blocked by it.
 pub const EDGE_EPS: f64 = 1e-9;
-/// Receiver corners are moved this fraction of a patch inside their surface on its
-/// edges, so a ray from a corner on a seam between two surfaces does not start inside
-/// the other one.
-pub const CORNER_INSET: f64 = 1e-4;
 /// Most vertices of a shadow: a quadrilateral cut by two planes.
 const SHADOW_VERTICES: usize = 6;
 
@@ -99,11 +95,58 @@ pub fn in_front(plane: &Parallelogram, points: &[DVec3; 4]) -> bool {
 /// aimed behind the plane would test visibility of light that does not come.
 pub fn target_in_front(plane: &Parallelogram, c: &[DVec3; 4], target: DVec3) -> DVec3 {
     let scale = plane.edge_s.length() + plane.edge_t.length();
-    let height = |p: DVec3| plane.normal.dot(p - plane.origin);
-    if height(target) > 1e-6 * scale {
+    if plane.normal.dot(target - plane.origin) > 1e-6 * scale {
         return target;
     }
-    // The patch clipped to the front half-space (Sutherland-Hodgman, one plane).
+    match part_in_front(plane, c) {
+        (centroid, area) if area > 0.0 && area.is_finite() => centroid,
+        _ => target,
+    }
+}
+
+/// Ray targets and weights on a shooting patch of uniform light (corners `c`) for
+/// receivers on `plane`, which it lies partly behind: for each of the `k` [`strata`],
+/// the centroid of its part in front of the plane, weighted by that part's share of the
+/// area in front. (The n-rooks points, each moved in front alone, put the targets of
+/// strata mostly behind the plane on one point, at equal weights: a face lit by the
+/// sliver of a lamp in front of its plane saw it through the wrong rays, 5.6% too
+/// bright in direct light.) `None` if no part is in front.
+pub fn strata_in_front(plane: &Parallelogram, c: &[DVec3; 4], k: u8) -> Option<([DVec3; 4], [f64; 4])> {
+    let k = usize::from(k.clamp(1, 4));
+    let (o, es, et) = (c[0], c[1] - c[0], c[3] - c[0]);
+    let (ks, kt) = strata(k, es.length() >= et.length());
+    let (mut targets, mut weights) = ([DVec3::ZERO; 4], [0.0; 4]);
+    for b in 0..kt {
+        for a in 0..ks {
+            let (s0, s1) = (a as f64 / ks as f64, (a + 1) as f64 / ks as f64);
+            let (t0, t1) = (b as f64 / kt as f64, (b + 1) as f64 / kt as f64);
+            let p = |s: f64, t: f64| o + s * es + t * et;
+            let (centroid, area) = part_in_front(plane, &[p(s0, t0), p(s1, t0), p(s1, t1), p(s0, t1)]);
+            if area > 0.0 && area.is_finite() {
+                targets[b * ks + a] = centroid;
+                weights[b * ks + a] = area;
+            }
+        }
+    }
+    let total: f64 = weights.iter().sum();
+    if !(total > 0.0 && total.is_finite()) {
+        return None;
+    }
+    // A stratum wholly behind counts for nothing; its ray aims at a lit stratum's point.
+    let lit = weights.iter().position(|&w| w > 0.0).map_or(DVec3::ZERO, |q| targets[q]);
+    for (w, t) in weights.iter_mut().zip(&mut targets) {
+        if *w == 0.0 {
+            *t = lit;
+        }
+        *w /= total;
+    }
+    Some((targets, weights))
+}
+
+/// The centroid and area of the part of quadrilateral `c` in front of `plane`
+/// (Sutherland-Hodgman, one plane; a fan of triangles). Area 0 if none is.
+fn part_in_front(plane: &Parallelogram, c: &[DVec3; 4]) -> (DVec3, f64) {
+    let height = |p: DVec3| plane.normal.dot(p - plane.origin);
     let mut part = [DVec3::ZERO; 8];
     let mut n = 0;
     for k in 0..4 {
@@ -118,17 +161,25 @@ pub fn target_in_front(plane: &Parallelogram, c: &[DVec3; 4], target: DVec3) -> 
             n += 1;
         }
     }
-    // Its centroid, by a fan of triangles.
     let (mut area, mut sum) = (0.0, DVec3::ZERO);
+    let weighted = std::env::var_os("GNRAD_HW").is_some();
     for k in 1..n.saturating_sub(1) {
-        let a = (part[k] - part[0]).cross(part[k + 1] - part[0]).length();
-        area += a;
-        sum += a * (part[0] + part[k] + part[k + 1]) / 3.0;
+        let (p, q, r) = (part[0], part[k], part[k + 1]);
+        let a = (q - p).cross(r - p).length();
+        if weighted {
+            let (hp, hq, hr) = (height(p), height(q), height(r));
+            let hs = hp + hq + hr;
+            area += a * hs / 3.0;
+            sum += a / 12.0 * (hs * (p + q + r) + hp * p + hq * q + hr * r);
+        } else {
+            area += a;
+            sum += a * (p + q + r) / 3.0;
+        }
     }
-    if area > 0.0 && area.is_finite() {
-        sum / area
+    if area > 0.0 {
+        (sum / area, area)
     } else {
-        target
+        (DVec3::ZERO, 0.0)
     }
 }
 
@@ -235,19 +286,6 @@ pub fn weighted_samples(
         weights[q] = weight[q] / total;
     }
     (points, weights, k)
-}
-
-/// The points shadow rays start from, for a receiver patch with `corners` and `center`
-/// (the seed's rule: corners moved `CORNER_INSET` of the way to the centre).
-pub fn ray_origins(rays: u8, center: DVec3, corners: &[DVec3; 4]) -> ([DVec3; 4], usize) {
-    match rays {
-        0 => ([center; 4], 0),
-        1 => ([center; 4], 1),
-        k => {
-            let inset = corners.map(|c| c + (center - c) * CORNER_INSET);
-            (inset, usize::from(k.min(4)))
-        }
-    }
 }
 
 /// The rays from a receiving plane to one target point that an occluder blocks: those
