@@ -612,4 +612,27 @@ mod tests {
         let back = c.map(|p| p - DVec3::Z);
         assert_eq!(target_in_front(&plane, &back, DVec3::new(2.0, 0.5, -1.0)), DVec3::new(2.0, 0.5, -1.0));
     }
+
+    #[test]
+    fn a_lamp_partly_behind_the_plane_is_aimed_at_per_stratum_at_its_part_in_front() {
+        let plane = Parallelogram::new(DVec3::ZERO, DVec3::X, DVec3::Y).unwrap();
+        // The square of the test above: strata 2 x 2 over (s along y, t along z). Its part
+        // in front (z 0 to 0.25) lies in the strata of t > 0.5 only, a 0.5 x 0.25 strip in
+        // each, centred at z = 0.125 and y = 0.25 or 0.75; the strata behind count for
+        // nothing. (Moving each n-rooks point in front alone put three of the four rays on
+        // the strip's centre, at equal weights.)
+        let c = [
+            DVec3::new(2.0, 0.0, -0.75),
+            DVec3::new(2.0, 1.0, -0.75),
+            DVec3::new(2.0, 1.0, 0.25),
+            DVec3::new(2.0, 0.0, 0.25),
+        ];
+        let (targets, weights) = strata_in_front(&plane, &c, 4).expect("a part in front");
+        assert_eq!(weights, [0.0, 0.0, 0.5, 0.5]);
+        assert!((targets[2] - DVec3::new(2.0, 0.25, 0.125)).length() < 1e-12, "{}", targets[2]);
+        assert!((targets[3] - DVec3::new(2.0, 0.75, 0.125)).length() < 1e-12, "{}", targets[3]);
+        // A ray of no weight still aims at a point of the lamp in front.
+        assert!(targets[..2].iter().all(|&t| t == targets[2]));
+        assert!(strata_in_front(&plane, &c.map(|p| p - DVec3::Z), 4).is_none());
+    }
 }
