@@ -32,7 +32,7 @@ pub const EDGE_INSET: f64 = 1e-4;
 /// patch's corner) leave this fraction of a cell inside it. The surface across the seam
 /// may stand a hair in front of this one's plane (the Gems room's blocks are rounded to
 /// 0.04 mm: the top of the short block overhangs a face by 0.2 mm), and rays from the
-/// seam itself then pass under that rim: the face's top row of plain patches lost half
+/// seam itself then pass under that rim: the face's top row of plain patches lost most
 /// of the light from the ceiling and the left wall.
 pub const RAY_EDGE_INSET: f64 = 0.125;
 

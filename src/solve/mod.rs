@@ -2359,8 +2359,6 @@ fn band_avx2(ctx: &ShotContext, band: &Band, out: BandSlices, scratch: &mut Tile
     ctx.band_impl(band, out, scratch);
 }
 
-/// The eight nodes (xi, eta) of the quadratic serendipity square: corners, then edge
-/// midpoints.
 /// For the receivers of `tile` whose cells a cover's edge crosses (`straddles`, of the
 /// grid being shot: elements, or a coarse shot's quarters): which straddle each is, into
 /// `pieces_of`. Whether there were any.
@@ -2384,6 +2382,8 @@ fn straddle(
     any
 }
 
+/// The eight nodes (xi, eta) of the quadratic serendipity square: corners, then edge
+/// midpoints.
 const SERENDIPITY: [(f64, f64); LANES] =
     [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (0.0, -1.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)];
 

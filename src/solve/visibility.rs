@@ -162,19 +162,11 @@ fn part_in_front(plane: &Parallelogram, c: &[DVec3; 4]) -> (DVec3, f64) {
         }
     }
     let (mut area, mut sum) = (0.0, DVec3::ZERO);
-    let weighted = std::env::var_os("GNRAD_HW").is_some();
     for k in 1..n.saturating_sub(1) {
         let (p, q, r) = (part[0], part[k], part[k + 1]);
         let a = (q - p).cross(r - p).length();
-        if weighted {
-            let (hp, hq, hr) = (height(p), height(q), height(r));
-            let hs = hp + hq + hr;
-            area += a * hs / 3.0;
-            sum += a / 12.0 * (hs * (p + q + r) + hp * p + hq * q + hr * r);
-        } else {
-            area += a;
-            sum += a * (p + q + r) / 3.0;
-        }
+        area += a;
+        sum += a * (p + q + r) / 3.0;
     }
     if area > 0.0 {
         (sum / area, area)
@@ -593,17 +585,22 @@ mod tests {
         assert!(blocked_rays > rays / 50, "too few blocked rays to be a test: {blocked_rays} of {rays}");
     }
 
+    /// A unit square standing across the plane z = 0, from z = -0.75 to 0.25.
+    fn square_across_the_plane() -> [DVec3; 4] {
+        [
+            DVec3::new(2.0, 0.0, -0.75),
+            DVec3::new(2.0, 1.0, -0.75),
+            DVec3::new(2.0, 1.0, 0.25),
+            DVec3::new(2.0, 0.0, 0.25),
+        ]
+    }
+
     #[test]
     fn a_target_behind_the_plane_moves_to_the_centroid_of_the_shooter_part_in_front() {
         let plane = Parallelogram::new(DVec3::ZERO, DVec3::X, DVec3::Y).unwrap();
         // A unit square standing across z = 0 from z = -0.75 to 0.25: the part in front
         // is 1 x 0.25, centred at z = 0.125.
-        let c = [
-            DVec3::new(2.0, 0.0, -0.75),
-            DVec3::new(2.0, 1.0, -0.75),
-            DVec3::new(2.0, 1.0, 0.25),
-            DVec3::new(2.0, 0.0, 0.25),
-        ];
+        let c = square_across_the_plane();
         let moved = target_in_front(&plane, &c, DVec3::new(2.0, 0.5, -0.25));
         assert!((moved - DVec3::new(2.0, 0.5, 0.125)).length() < 1e-12, "{moved}");
         // A target in front stays; a shooter wholly behind leaves it as it was.
@@ -621,12 +618,7 @@ mod tests {
         // each, centred at z = 0.125 and y = 0.25 or 0.75; the strata behind count for
         // nothing. (Moving each n-rooks point in front alone put three of the four rays on
         // the strip's centre, at equal weights.)
-        let c = [
-            DVec3::new(2.0, 0.0, -0.75),
-            DVec3::new(2.0, 1.0, -0.75),
-            DVec3::new(2.0, 1.0, 0.25),
-            DVec3::new(2.0, 0.0, 0.25),
-        ];
+        let c = square_across_the_plane();
         let (targets, weights) = strata_in_front(&plane, &c, 4).expect("a part in front");
         assert_eq!(weights, [0.0, 0.0, 0.5, 0.5]);
         assert!((targets[2] - DVec3::new(2.0, 0.25, 0.125)).length() < 1e-12, "{}", targets[2]);
