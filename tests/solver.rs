@@ -951,8 +951,12 @@ fn coarse_shots_leave_the_floor_under_a_block_dark() {
 /// A lit room with a box standing on its floor from x = `x0` to `x1` (z 0.4 to 0.6, 0.25
 /// high, its bottom face down on the floor), the floor `floor` x `floor` elements.
 fn box_on_a_floor(x0: f64, x1: f64, floor: u32) -> Scene {
+    scene(&box_on_a_floor_script(x0, x1, floor))
+}
+
+fn box_on_a_floor_script(x0: f64, x1: f64, floor: u32) -> String {
     let (z0, z1, h, e) = (0.4, 0.6, 0.25, floor / 2);
-    scene(&format!(
+    format!(
         "gn_material w radiosity reflect 0.7 0.7 0.7\n\
          gn_material f radiosity reflect 0.8 0.8 0.8\n\
          gn_material b radiosity reflect 0.6 0.6 0.6\n\
@@ -971,7 +975,36 @@ fn box_on_a_floor(x0: f64, x1: f64, floor: u32) -> Scene {
          gn_model north recsurface {{{{{x0} 0 {z1}}} {{{x1} 0 {z1}}} {{{x0} {h} {z1}}}}} elements 8 8 material b\n\
          gn_camera c eye 0.5 0.5 3 lookat 0.5 0.5 0 shadows 4\n\
          gn_render c threshold 0.0001\n"
-    ))
+    )
+}
+
+#[test]
+fn vertex_receivers_under_a_boxs_edge_converge() {
+    // The box's west face stands 1e-4 inside a column of floor elements (16 x 16), so an
+    // element there keeps a sliver of 0.16% free, with two vertices outside the box. It
+    // shoots from the sliver at its radiosity over that share; with its radiosity the
+    // plain mean of its vertices (half of them lit) the sliver shone 300 times too
+    // bright, and with the box's faces of vertex receivers too, the floor and the faces
+    // fed each other until the light was no longer finite (the 10k Gems room with vertex
+    // receivers: unshot light 1e25 times the emitted after 1,400 shots). The solve must
+    // converge, and the floor's mean light match the same floor's with centre receivers
+    // within 3%.
+    let src = box_on_a_floor_script(0.375 + 1e-4, 0.7, 16);
+    let vertices = src
+        .replace("elements 8 8 material f", "elements 8 8 receivers vertices material f")
+        .replace("elements 8 8 material b", "elements 8 8 receivers vertices material b")
+        .replace("threshold 0.0001", "threshold 0.0001 maxshots 20000");
+    assert_ne!(src, vertices);
+    let floor_mean = |src: &str| {
+        let scene = scene(src);
+        let mesh = Mesh::new(&scene);
+        let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+        assert_eq!(solution.stats.stop, Stop::Converged);
+        assert!(solution.radiosity.iter().all(|b| b.is_finite()));
+        mesh.surface_mean(0, &solution.radiosity).x
+    };
+    let (v, c) = (floor_mean(&vertices), floor_mean(&src));
+    assert!(((v - c) / c).abs() < 0.03, "floor with vertex receivers {v}, with centres {c}");
 }
 
 #[test]

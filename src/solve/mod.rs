@@ -251,6 +251,9 @@ struct SurfaceInfo {
     /// empty: all alike).
     coarse_straddles: Vec<Straddle>,
     coarse_weights: Vec<f64>,
+    /// With vertex receivers and covers, per element the weights of its four vertices
+    /// (`corner_weights`; empty: a quarter each).
+    corner_weights: Vec<[f64; 4]>,
 }
 
 /// An element-centre receiver whose element a cover's edge crosses: it gets light on its
@@ -304,6 +307,40 @@ fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2], rays: u8) -> Vec<Strad
             }
             let receiver = sm.receiver(i, j) as u32 - sm.first_receiver;
             out.push(Straddle { receiver, free, pieces, piece_count: piece_count as u8 });
+        }
+    }
+    out
+}
+
+/// Per element (in element order) of a surface of vertex receivers that covers lie on,
+/// the weights of its vertices (i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1): its free
+/// share spread over its uncovered vertices. An element a block's edge crosses is shot
+/// from its free part at its radiosity over that share (`prepare_shooter`); the plain
+/// mean of its vertices, lit where they are free, made a sliver's free part shine
+/// hundreds of times brighter than its light, and the 10k Gems room with vertex
+/// receivers diverged between the floor and the tall block's face. Empty if nothing
+/// lies on the surface.
+fn corner_weights(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<[f64; 4]> {
+    if covers.is_empty() || !sm.has_elements || !sm.vertex_receivers {
+        return Vec::new();
+    }
+    let (cols, rows) = sm.element_grid();
+    let (w, h) = (1.0 / f64::from(cols), 1.0 / f64::from(rows));
+    let [m, n] = sm.elements;
+    let mut out = Vec::with_capacity(sm.element_count());
+    for (pj, pi) in (0..sm.v).flat_map(|pj| (0..sm.u).map(move |pi| (pj, pi))) {
+        for (b, a) in (0..n).flat_map(|b| (0..m).map(move |a| (b, a))) {
+            let (i, j) = (pi * m + a, pj * n + b);
+            let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
+            let free = contact::free_share(s0, s0 + w, t0, t0 + h, covers);
+            let corners = [(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)]
+                .map(|(i, j)| !contact::is_covered(sm.receiver_s(i), sm.receiver_t(j), covers));
+            let open = corners.iter().filter(|&&c| c).count();
+            out.push(if open == 0 || free >= 1.0 - 1e-9 {
+                [0.25 * free.min(1.0); 4]
+            } else {
+                corners.map(|c| if c { free / open as f64 } else { 0.0 })
+            });
         }
     }
     out
@@ -608,6 +645,7 @@ impl<'m> Solver<'m> {
         for (r, info) in surfaces.iter_mut().enumerate() {
             info.covers = contact::covers(occluders.bvh(), r, scale);
             info.straddles = straddles(&mesh.surfaces[r], &info.covers, scene.solve.shadow_rays);
+            info.corner_weights = corner_weights(&mesh.surfaces[r], &info.covers);
         }
         let coarse_surfaces = coarse_grid(mesh);
         for (r, info) in surfaces.iter_mut().enumerate() {
@@ -1110,6 +1148,7 @@ fn surface_info(sm: &SurfaceMesh, reflect: DVec3, emission: DVec3) -> SurfaceInf
         covers: Vec::new(),
         coarse_straddles: Vec::new(),
         coarse_weights: Vec::new(),
+        corner_weights: Vec::new(),
         straddles: Vec::new(),
     }
 }
@@ -1457,21 +1496,20 @@ fn gather_chunk(
                     }
                     size = sizes.total();
                 } else if sm.vertex_receivers {
-                    // Each element: the mean of its four vertices.
+                    // Each element: the mean of its four vertices (where covers lie on the
+                    // surface, `SurfaceInfo::corner_weights`).
                     let base = sm.receiver(pi * m, pj * n);
+                    let corners = &ctx.surfaces[s].corner_weights;
                     let mut sizes = Lanes::default();
                     for j in 0..n as usize {
                         let row = base + j * cols;
                         for i in 0..m as usize {
                             let k = row + i;
-                            let (k1, k2, k3) = (k + 1, k + cols, k + cols + 1);
-                            let inc = 0.25
-                                * DVec3::new(
-                                    d.r[k] + d.r[k1] + d.r[k2] + d.r[k3],
-                                    d.g[k] + d.g[k1] + d.g[k2] + d.g[k3],
-                                    d.b[k] + d.b[k1] + d.b[k2] + d.b[k3],
-                                );
                             let e = e0 + j * m as usize + i;
+                            let w = corners.get(e + first_element - sm.first_element as usize).unwrap_or(&[0.25; 4]);
+                            let ks = [k, k + 1, k + cols, k + cols + 1];
+                            let at = |c: &[f64]| ks.iter().zip(w).map(|(&k, w)| w * c[k]).sum::<f64>();
+                            let inc = DVec3::new(at(&d.r), at(&d.g), at(&d.b));
                             ur[e] += inc.x;
                             ug[e] += inc.y;
                             ub[e] += inc.z;
