@@ -186,25 +186,32 @@ fn cell_at(cols: u32, rows: u32, s: f64, t: f64) -> (u32, u32) {
 /// Coordinate of receiver `i`'s ray origin along a side of `cells` cells.
 #[inline]
 fn ray_coord(at_vertices: bool, i: u32, cells: u32) -> f64 {
-    let cells = f64::from(cells);
-    if at_vertices {
-        let inset = RAY_EDGE_INSET / cells;
-        (f64::from(i) / cells).clamp(inset, 1.0 - inset)
-    } else {
-        (f64::from(i) + 0.5) / cells
-    }
+    cell_coord(at_vertices, i, cells, RAY_EDGE_INSET)
 }
 
 /// Coordinate of receiver `i` along a side of `cells` cells.
 #[inline]
 fn receiver_coord(at_vertices: bool, i: u32, cells: u32) -> f64 {
-    let cells = f64::from(cells);
+    cell_coord(at_vertices, i, cells, EDGE_INSET)
+}
+
+/// Coordinate of cell `i`'s centre, or of grid vertex `i`, along a side of `cells` cells
+/// (a vertex on the side's ends moved `inset` of a cell inside).
+#[inline]
+fn cell_coord(at_vertices: bool, i: u32, cells: u32, inset: f64) -> f64 {
     if at_vertices {
-        let inset = EDGE_INSET / cells;
-        (f64::from(i) / cells).clamp(inset, 1.0 - inset)
+        vertex_coord(i, cells, inset)
     } else {
-        (f64::from(i) + 0.5) / cells
+        (f64::from(i) + 0.5) / f64::from(cells)
     }
+}
+
+/// Coordinate of grid vertex `i` of `cells` cells, moved `inset` of a cell inside on the
+/// side's ends.
+#[inline]
+pub fn vertex_coord(i: u32, cells: u32, inset: f64) -> f64 {
+    let cells = f64::from(cells);
+    (f64::from(i) / cells).clamp(inset / cells, 1.0 - inset / cells)
 }
 
 #[derive(Clone, Debug)]

@@ -324,26 +324,34 @@ fn corner_weights(sm: &SurfaceMesh, covers: &[contact::Quad2]) -> Vec<[f64; 4]> 
     if covers.is_empty() || !sm.has_elements || !sm.vertex_receivers {
         return Vec::new();
     }
-    let (cols, rows) = sm.element_grid();
-    let (w, h) = (1.0 / f64::from(cols), 1.0 / f64::from(rows));
-    let [m, n] = sm.elements;
-    let mut out = Vec::with_capacity(sm.element_count());
-    for (pj, pi) in (0..sm.v).flat_map(|pj| (0..sm.u).map(move |pi| (pj, pi))) {
-        for (b, a) in (0..n).flat_map(|b| (0..m).map(move |a| (b, a))) {
-            let (i, j) = (pi * m + a, pj * n + b);
-            let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
-            let free = contact::free_share(s0, s0 + w, t0, t0 + h, covers);
+    free_shares(sm, covers)
+        .map(|((i, j), free)| {
             let corners = [(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)]
                 .map(|(i, j)| !contact::is_covered(sm.receiver_s(i), sm.receiver_t(j), covers));
             let open = corners.iter().filter(|&&c| c).count();
-            out.push(if open == 0 || free >= 1.0 - 1e-9 {
+            if open == 0 || free >= 1.0 - 1e-9 {
                 [0.25 * free.min(1.0); 4]
             } else {
                 corners.map(|c| if c { free / open as f64 } else { 0.0 })
-            });
-        }
-    }
-    out
+            }
+        })
+        .collect()
+}
+
+/// A surface's elements in element order (patch by patch, row by row within a patch):
+/// each one's (i, j) in the element grid and the share of it no cover takes.
+fn free_shares<'a>(sm: &'a SurfaceMesh, covers: &'a [contact::Quad2]) -> impl Iterator<Item = ((u32, u32), f64)> + 'a {
+    let (cols, rows) = sm.element_grid();
+    let (w, h) = (1.0 / f64::from(cols), 1.0 / f64::from(rows));
+    let [m, n] = sm.elements;
+    (0..sm.v)
+        .flat_map(move |pj| {
+            (0..sm.u).flat_map(move |pi| (0..n).flat_map(move |b| (0..m).map(move |a| (pi * m + a, pj * n + b))))
+        })
+        .map(move |(i, j)| {
+            let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
+            ((i, j), contact::free_share(s0, s0 + w, t0, t0 + h, covers))
+        })
 }
 
 /// A coarse shot's view of a surface that others lie on (`covers`): its quarters (of
@@ -363,20 +371,10 @@ fn coarse_straddles(
     if straddling.is_empty() {
         return (straddling, Vec::new());
     }
-    let (cols, rows) = sm.element_grid();
-    let (w, h) = (1.0 / f64::from(cols), 1.0 / f64::from(rows));
-    let [m, n] = sm.elements;
-    // In element order (patch by patch, row by row within a patch): (element grid (i, j),
-    // its quarter).
-    let order = (0..sm.v).flat_map(|pj| {
-        (0..sm.u).flat_map(move |pi| (0..n).flat_map(move |b| (0..m).map(move |a| (pi * m + a, pj * n + b))))
-    });
     let mut free = Vec::with_capacity(sm.element_count());
     let mut quarter_of = Vec::with_capacity(sm.element_count());
     let mut quarter = vec![(0.0, 0u32); coarse.receiver_count()];
-    for (i, j) in order {
-        let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
-        let f = contact::free_share(s0, s0 + w, t0, t0 + h, covers);
+    for ((i, j), f) in free_shares(sm, covers) {
         let q = coarse_receiver(sm, coarse, i, j) - coarse.first_receiver as usize;
         (quarter[q].0, quarter[q].1) = (quarter[q].0 + f, quarter[q].1 + 1);
         free.push(f);
@@ -2574,9 +2572,7 @@ struct Tile {
 /// `mesh::RAY_EDGE_INSET` of a patch inside the surface on its edges (so a ray from a
 /// corner on a seam does not start under the rim of the surface across it).
 fn corner_coord(i: u32, cells: u32) -> f64 {
-    let cells = f64::from(cells);
-    let inset = crate::mesh::RAY_EDGE_INSET / cells;
-    (f64::from(i) / cells).clamp(inset, 1.0 - inset)
+    crate::mesh::vertex_coord(i, cells, crate::mesh::RAY_EDGE_INSET)
 }
 
 #[cfg(test)]
