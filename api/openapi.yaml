@@ -141,6 +141,11 @@ components:
       properties:
         code:
           type: string
+          description: >-
+            Stable, machine-readable: solve_panicked or solve_diverged (a fault in the
+            solver), render_failed (encoding the results), store_unavailable,
+            attempts_exhausted (the job's worker was lost too many times).
+          example: solve_diverged
         message:
           type: string
     SceneSummary:

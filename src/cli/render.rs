@@ -103,6 +103,9 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
             if let Some(e) = frame_error {
                 return Err(e);
             }
+            if let Some(message) = solution.stats.divergence() {
+                anyhow::bail!(message);
+            }
             let start = Instant::now();
             let image = match &frames {
                 Some(frames) => frames.final_image(&solution.receiver_radiosity),

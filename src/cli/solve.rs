@@ -31,6 +31,9 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         let mesh = Mesh::new(&scene);
         let solution = pool.install(|| solve(&scene, &mesh, &mut (), &Cancel::new()));
         let st = &solution.stats;
+        if let Some(message) = st.divergence() {
+            anyhow::bail!(message);
+        }
         println!("patches:          {}", mesh.patch_count());
         println!("shots:            {} ({:?})", st.shots, st.stop);
         println!("unshot fraction:  {:.6}", st.unshot_fraction);

@@ -13,7 +13,7 @@ use crate::export::PatchesJson;
 use crate::mesh::Mesh;
 use crate::render::frames::{with_frame_thread, Backlog, Frames};
 use crate::render::{encode_png, encode_png_fast, write_ppm, Image, Renderer};
-use crate::solve::{Observer, Progress, SolveConfig, Solver, Stop};
+use crate::solve::{Observer, Progress, SolveConfig, SolveStats, Solver, Stop};
 use crate::store::{JobError, JobProgress, Results};
 
 /// Progress reaches this node's readers at most this often (the database, less often).
@@ -59,7 +59,7 @@ fn run(jobs: &Jobs, claim: Claim) {
     run_with(jobs, claim, solve_and_render)
 }
 
-fn run_with(jobs: &Jobs, claim: Claim, job: impl FnOnce(&Jobs, &Claim) -> Result<RunEnd, String>) {
+fn run_with(jobs: &Jobs, claim: Claim, job: impl FnOnce(&Jobs, &Claim) -> Result<RunEnd, JobError>) {
     let id = claim.id;
     let started = Instant::now();
     let result = catch_unwind(AssertUnwindSafe(|| job(jobs, &claim)));
@@ -70,8 +70,8 @@ fn run_with(jobs: &Jobs, claim: Claim, job: impl FnOnce(&Jobs, &Claim) -> Result
         Ok(Ok(RunEnd::Stopped)) if !jobs.still_held(id, attempt) => jobs.release(id, attempt),
         Ok(Ok(RunEnd::Stopped)) if jobs.is_shutting_down() && !jobs.cancel_requested(id) => jobs.release(id, attempt),
         Ok(Ok(RunEnd::Stopped)) => jobs.finish(id, attempt, Outcome::Canceled, None, None),
-        Ok(Err(message)) => {
-            let error = JobError { code: "render_failed".into(), message };
+        Ok(Err(error)) => {
+            tracing::error!(job = %id, code = %error.code, "job failed: {}", error.message);
             jobs.finish(id, attempt, Outcome::Failed, None, Some(error));
         }
         Err(panic) => {
@@ -88,7 +88,7 @@ fn run_with(jobs: &Jobs, claim: Claim, job: impl FnOnce(&Jobs, &Claim) -> Result
     }
 }
 
-fn solve_and_render(jobs: &Jobs, claim: &Claim) -> Result<RunEnd, String> {
+fn solve_and_render(jobs: &Jobs, claim: &Claim) -> Result<RunEnd, JobError> {
     let scene = &claim.scene;
     let mesh = Mesh::new(scene);
     let renderer = Renderer::new(scene, &mesh);
@@ -115,15 +115,26 @@ fn solve_and_render(jobs: &Jobs, claim: &Claim) -> Result<RunEnd, String> {
     if solution.stats.stop == Stop::Cancelled {
         return Ok(RunEnd::Stopped);
     }
+    if let Some(error) = diverged(&solution.stats) {
+        return Err(error);
+    }
+    let render_failed = |e: String| JobError { code: "render_failed".into(), message: e };
     let image = match &frames {
         Some(frames) => frames.final_image(&solution.receiver_radiosity),
         None => renderer.render(&solution.receiver_radiosity, None),
     };
-    let png = encode_png(&image).map_err(|e| e.to_string())?;
+    let png = encode_png(&image).map_err(|e| render_failed(e.to_string()))?;
     let mut ppm = Vec::with_capacity(image.pixels.len() * 3 + 20);
-    write_ppm(&image, &mut ppm).map_err(|e| e.to_string())?;
-    let patches_json = serde_json::to_vec(&PatchesJson::new(scene, &mesh, &solution)).map_err(|e| e.to_string())?;
+    write_ppm(&image, &mut ppm).map_err(|e| render_failed(e.to_string()))?;
+    let patches_json =
+        serde_json::to_vec(&PatchesJson::new(scene, &mesh, &solution)).map_err(|e| render_failed(e.to_string()))?;
     Ok(RunEnd::Done(Results { png, ppm, patches_json }))
+}
+
+/// The error of a job whose solve diverged (`Stop::Diverged`; retrying would only diverge
+/// again).
+fn diverged(stats: &SolveStats) -> Option<JobError> {
+    stats.divergence().map(|message| JobError { code: "solve_diverged".into(), message })
 }
 
 /// Encodes a frame and stores it (on the frame thread).
@@ -236,6 +247,23 @@ mod tests {
         run(&jobs, jobs.claim().unwrap());
         assert_eq!(jobs.get(second.id).unwrap().unwrap().status, Status::Succeeded);
         assert!(!jobs.artifact(second.id, crate::store::IMAGE_PNG).unwrap().unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_diverged_solve_fails_its_job_with_solve_diverged_and_the_next_job_runs() {
+        let jobs = jobs();
+        let first = jobs.submit(&twopatch(), TWOPATCH.into()).unwrap();
+        let second = jobs.submit(&twopatch(), TWOPATCH.into()).unwrap();
+        let stats =
+            SolveStats { shots: 7, unshot_fraction: f64::NAN, seconds: 0.1, receiver_updates: 0, stop: Stop::Diverged };
+        run_with(&jobs, jobs.claim().unwrap(), |_, _| Err(diverged(&stats).unwrap()));
+        let failed = jobs.get(first.id).unwrap().unwrap();
+        assert_eq!(failed.status, Status::Failed);
+        let error = failed.error.unwrap();
+        assert_eq!(error.code, "solve_diverged");
+        assert!(error.message.contains("after 7 shots"), "{}", error.message);
+        run(&jobs, jobs.claim().unwrap());
+        assert_eq!(jobs.get(second.id).unwrap().unwrap().status, Status::Succeeded);
     }
 
     #[test]

@@ -131,6 +131,38 @@ pub enum Stop {
     Converged,
     MaxShots,
     Cancelled,
+    /// The unshot light became non-finite or grew past `DIVERGED` times the emitted
+    /// power: a fault in the solve, not a result (it would run on to `max_shots`, a
+    /// million shots in the service, or end "converged" on NaNs that compare false).
+    Diverged,
+}
+
+/// Unshot power past this many times the emitted power means the solve diverged. With
+/// reflectances below 1 and overshooting below 2 a sound solve stays near 1 (the 10k
+/// Gems room that once diverged was at 1e25 two hundred shots after it left 0.06).
+const DIVERGED: f64 = 1e6;
+
+/// Why a solve stops before its next shot, if it does: `unshot` power and the patch
+/// with the most (`None`: nothing left to shoot), after `shots` shots.
+fn stop_before_shot(
+    unshot: f64,
+    shooter: Option<usize>,
+    emitted: f64,
+    shots: u64,
+    settings: &SolveSettings,
+    cancelled: bool,
+) -> Option<Stop> {
+    if !unshot.is_finite() || unshot > DIVERGED * emitted {
+        Some(Stop::Diverged)
+    } else if unshot <= settings.threshold * emitted || shooter.is_none() {
+        Some(Stop::Converged)
+    } else if settings.max_shots.is_some_and(|m| shots >= m) {
+        Some(Stop::MaxShots)
+    } else if cancelled {
+        Some(Stop::Cancelled)
+    } else {
+        None
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -142,6 +174,19 @@ pub struct SolveStats {
     /// Receivers updated (form factors evaluated or culled as blocked), over all shots.
     pub receiver_updates: u64,
     pub stop: Stop,
+}
+
+impl SolveStats {
+    /// For a solve that diverged (`Stop::Diverged`), what to tell its user: a fault in the
+    /// solver, which no image of it would show.
+    pub fn divergence(&self) -> Option<String> {
+        (self.stop == Stop::Diverged).then(|| {
+            format!(
+                "internal error in the solver: the unshot light diverged after {} shots (unshot fraction {:e})",
+                self.shots, self.unshot_fraction
+            )
+        })
+    }
 }
 
 /// A finished (or stopped) solve.
@@ -1077,14 +1122,9 @@ impl<'m> Solver<'m> {
         self.relaxation = relaxation(settings.relaxation);
         let stop = loop {
             let (unshot, shooter) = self.unshot_power();
-            if unshot <= settings.threshold * self.emitted_power || shooter.is_none() {
-                break Stop::Converged;
-            }
-            if settings.max_shots.is_some_and(|m| self.shots >= m) {
-                break Stop::MaxShots;
-            }
-            if cancel.is_cancelled() {
-                break Stop::Cancelled;
+            let cancelled = cancel.is_cancelled();
+            if let Some(stop) = stop_before_shot(unshot, shooter, self.emitted_power, self.shots, settings, cancelled) {
+                break stop;
             }
             if let Some(p) = shooter {
                 self.shoot(p);
@@ -2579,6 +2619,46 @@ fn corner_coord(i: u32, cells: u32) -> f64 {
 mod tests {
     use super::*;
     use crate::scene::Limits;
+
+    #[test]
+    fn a_solve_stops_for_divergence_first_then_convergence_the_shot_limit_and_cancellation() {
+        let settings = SolveSettings { threshold: 0.01, max_shots: Some(10), shadow_rays: 0, relaxation: 1.0 };
+        let diverged = Some(Stop::Diverged);
+        // (unshot power, a shooter left, shots done, cancelled): the stop, emitting 2.
+        let cases = [
+            ((1.0, true, 3, false), None),
+            ((0.02, true, 3, false), Some(Stop::Converged)),
+            ((1.0, false, 3, false), Some(Stop::Converged)),
+            ((1.0, true, 10, false), Some(Stop::MaxShots)),
+            ((1.0, true, 3, true), Some(Stop::Cancelled)),
+            ((0.0, true, 10, true), Some(Stop::Converged)),
+            ((2e6, true, 3, false), None),
+            ((2.1e6, true, 3, false), diverged),
+            // NaN compares false with the threshold and with every power: without the
+            // guard it ran to max_shots, or stopped "converged" with no shooter.
+            ((f64::NAN, true, 3, false), diverged),
+            ((f64::NAN, false, 3, false), diverged),
+            ((f64::INFINITY, true, 10, true), diverged),
+        ];
+        for ((unshot, shooter, shots, cancelled), want) in cases {
+            let got = stop_before_shot(unshot, shooter.then_some(0), 2.0, shots, &settings, cancelled);
+            assert_eq!(got, want, "unshot {unshot}, shooter {shooter}, shots {shots}, cancelled {cancelled}");
+        }
+    }
+
+    #[test]
+    fn a_solve_whose_unshot_light_turns_non_finite_stops_at_once_as_diverged() {
+        let src = include_str!("../../scenes/twopatch.gn");
+        let scene = Scene::from_script(src, &Limits::default()).expect("a valid scene");
+        let mesh = Mesh::new(&scene);
+        let mut solver = Solver::new(&scene, &mesh);
+        // What a fault in a shot would leave (the gather sums the patches' powers).
+        solver.next = (f64::NAN, Some(0));
+        let mut config = SolveConfig::from_scene(&scene);
+        config.settings.max_shots = Some(1_000_000);
+        let solution = solver.run(&config, &mut (), &Cancel::new());
+        assert_eq!((solution.stats.stop, solution.stats.shots), (Stop::Diverged, 0));
+    }
 
     #[test]
     fn coarse_receivers_split_each_patch_into_quarters_that_its_elements_fill() {

@@ -38,8 +38,8 @@ pub struct JobProgress {
 /// Why a job failed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct JobError {
-    /// Stable, machine-readable: `solve_panicked`, `render_failed`, `store_unavailable`,
-    /// `attempts_exhausted`.
+    /// Stable, machine-readable: `solve_panicked`, `solve_diverged`, `render_failed`,
+    /// `store_unavailable`, `attempts_exhausted`.
     pub code: String,
     pub message: String,
 }
