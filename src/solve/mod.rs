@@ -1759,9 +1759,9 @@ impl ReceivingContext<'_> {
         self.occluders.fill(mesh, r, self.shooter_surface, corners, &mut rec.candidates);
         let coords = PlaneCoords { sx: info.sx, tx: info.tx, ty: info.ty };
         for &o in &rec.candidates {
-            let occluder = &mesh.surfaces[o as usize].shape;
-            for (k, &target) in targets[..count].iter().enumerate() {
-                match Shadow::cast(occluder, &info.frame, &coords, target, k as u8, self.scale) {
+            let occluder = visibility::occluder_local(&mesh.surfaces[o as usize].shape, &info.frame);
+            for (k, &target) in rec.targets_local[..count].iter().enumerate() {
+                match Shadow::cast_local(&occluder, &coords, target, k as u8, self.scale) {
                     Cast::Shadow(sh) => rec.shadows.push(sh),
                     Cast::None => {}
                     Cast::Trace => rec.trace = true,

@@ -335,24 +335,32 @@ impl Shadow {
         index: u8,
         scale: f64,
     ) -> Cast {
-        let q = frame.local(target);
+        Shadow::cast_local(&occluder_local(occluder, frame), coords, frame.local(target), index, scale)
+    }
+
+    /// [`Shadow::cast`] for an occluder already in the plane's frame (`occluder_local`:
+    /// once for all of a shot's targets) and a target `q` in it.
+    pub fn cast_local(quad: &[DVec3; 4], coords: &PlaneCoords, q: DVec3, index: u8, scale: f64) -> Cast {
         // Written so that NaN also traces.
         if q.z.is_nan() || q.z.abs() <= 1e-9 * scale {
             return Cast::Trace;
         }
-        // The occluder without its EDGE_EPS rim, in local coordinates, with each vertex's
-        // ray parameter t = height / target height.
-        let (lo, hi) = (EDGE_EPS, 1.0 - EDGE_EPS);
-        let quad = [(lo, lo), (hi, lo), (hi, hi), (lo, hi)].map(|(s, u)| frame.local(occluder.point(s, u)));
+        // Each vertex with its ray parameter t = height / target height, cut to the slab
+        // of ray parameters (T_EPS, 1 - T_EPS); most occluders lie wholly inside it.
         let mut poly = [(DVec3::ZERO, 0.0); SHADOW_VERTICES + 2];
-        let mut n = 0;
-        for v in quad {
-            poly[n] = (v, v.z / q.z);
-            n += 1;
+        let mut inside = 0;
+        for (p, &v) in poly.iter_mut().zip(quad) {
+            let t = v.z / q.z;
+            *p = (v, t);
+            inside += usize::from(t > T_EPS && t < 1.0 - T_EPS);
         }
-        let mut tmp = [(DVec3::ZERO, 0.0); SHADOW_VERTICES + 2];
-        n = clip(&poly[..n], &mut tmp, |t| t - T_EPS);
-        let m = clip(&tmp[..n], &mut poly, |t| (1.0 - T_EPS) - t);
+        let m = if inside == 4 {
+            4
+        } else {
+            let mut tmp = [(DVec3::ZERO, 0.0); SHADOW_VERTICES + 2];
+            let n = clip(&poly[..4], &mut tmp, |t| t - T_EPS);
+            clip(&tmp[..n], &mut poly, |t| (1.0 - T_EPS) - t)
+        };
         if m < 3 {
             return Cast::None;
         }
@@ -442,6 +450,13 @@ impl Shadow {
     pub fn meets(&self, s0: f64, s1: f64, t0: f64, t1: f64) -> bool {
         self.s_lo <= s1 && s0 <= self.s_hi && self.t_lo <= t1 && t0 <= self.t_hi
     }
+}
+
+/// `occluder` without its `EDGE_EPS` rim, in the coordinates of `frame` (what
+/// [`Shadow::cast_local`] takes).
+pub fn occluder_local(occluder: &Parallelogram, frame: &Frame) -> [DVec3; 4] {
+    let (lo, hi) = (EDGE_EPS, 1.0 - EDGE_EPS);
+    [(lo, lo), (hi, lo), (hi, hi), (lo, hi)].map(|(s, u)| frame.local(occluder.point(s, u)))
 }
 
 /// Sutherland-Hodgman: the points of the convex polygon `p` (point, ray parameter) where
