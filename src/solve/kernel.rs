@@ -12,9 +12,10 @@
 //! Numbers are `f64`: the closed-form tests ask for 1e-6 relative accuracy of single form
 //! factors, which `f32`'s 6e-8 rounding, amplified by the formula's cancellation, does
 //! not give. The speed comes from the width instead: 8 receivers at once with AVX-512,
-//! 4 with AVX2, chosen at run time ([`Kernel::detect`]); every variant computes the same
-//! arithmetic, and each machine uses one variant for all threads, so results never depend
-//! on the number of threads.
+//! 4 with AVX2, chosen at run time ([`Kernel::detect`]); the variants agree to a few ulps
+//! (AVX-512 refines approximate square roots and reciprocals, and evaluates the arctangent
+//! by Horner's rule, the others by Estrin's), and each machine uses one variant for all
+//! threads, so results never depend on the number of threads.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -189,16 +190,31 @@ const ATAN_COEFFICIENTS: [f64; 19] = [
     -0.333_333_333_333_311_110_369_124,
 ];
 
-/// atan(t) for t in [0, 1].
+/// atan(t) for t in [0, 1]. The polynomial in t^2 by Estrin's scheme: pairs, then pairs
+/// of pairs, with t^4, t^8, ... computed alongside, six multiply-adds deep instead of
+/// Horner's eighteen. The kernel's loop is bound by this chain's latency, not by its
+/// arithmetic (AVX2 on Zen 3: 35 to 31 ns per receiver, portable 116 to 75).
 #[inline(always)]
 fn atan01<A: Arith>(t: f64) -> f64 {
+    // a[k] is the coefficient of x^k, x = t^2.
     const C: [f64; 19] = ATAN_COEFFICIENTS;
-    let t2 = t * t;
-    let mut u = C[0];
-    for &c in &C[1..] {
-        u = A::fma(u, t2, c);
-    }
-    A::fma(u * t2, t, t)
+    let a = |k: usize| C[18 - k];
+    let x = t * t;
+    let x2 = x * x;
+    let x4 = x2 * x2;
+    let x8 = x4 * x4;
+    let x16 = x8 * x8;
+    let q = |k: usize| A::fma(a(k + 1), x, a(k));
+    let r0 = A::fma(q(2), x2, q(0));
+    let r1 = A::fma(q(6), x2, q(4));
+    let r2 = A::fma(q(10), x2, q(8));
+    let r3 = A::fma(q(14), x2, q(12));
+    let r4 = A::fma(a(18), x2, q(16));
+    let s0 = A::fma(r1, x4, r0);
+    let s1 = A::fma(r3, x4, r2);
+    let v0 = A::fma(s1, x8, s0);
+    let u = A::fma(r4, x16, v0);
+    A::fma(u * x, t, t)
 }
 
 /// Form factors from receivers at local (x[l], y[l], 0) with normal +z to `poly`.
