@@ -349,8 +349,9 @@ impl Shadow {
         // of ray parameters (T_EPS, 1 - T_EPS); most occluders lie wholly inside it.
         let mut poly = [(DVec3::ZERO, 0.0); SHADOW_VERTICES + 2];
         let mut inside = 0;
+        let inv_qz = 1.0 / q.z;
         for (p, &v) in poly.iter_mut().zip(quad) {
-            let t = v.z / q.z;
+            let t = v.z * inv_qz;
             *p = (v, t);
             inside += usize::from(t > T_EPS && t < 1.0 - T_EPS);
         }
@@ -375,7 +376,7 @@ impl Shadow {
         let m = m.min(SHADOW_VERTICES);
         let area: f64 = (0..m)
             .map(|k| {
-                let (p, r) = (st[k], st[(k + 1) % m]);
+                let (p, r) = (st[k], st[if k + 1 == m { 0 } else { k + 1 }]);
                 p.0 * r.1 - r.0 * p.1
             })
             .sum();
@@ -395,7 +396,7 @@ impl Shadow {
             t_hi: f64::NEG_INFINITY,
         };
         for k in 0..m {
-            let (p, r) = (st[k], st[(k + 1) % m]);
+            let (p, r) = (st[k], st[if k + 1 == m { 0 } else { k + 1 }]);
             let (dx, dy) = (r.0 - p.0, r.1 - p.1);
             shadow.a[k] = -dy * orient;
             shadow.b[k] = dx * orient;
