@@ -192,8 +192,8 @@ const ATAN_COEFFICIENTS: [f64; 19] = [
 
 /// atan(t) for t in [0, 1]. The polynomial in t^2 by Estrin's scheme: pairs, then pairs
 /// of pairs, with t^4, t^8, ... computed alongside, six multiply-adds deep instead of
-/// Horner's eighteen. The kernel's loop is bound by this chain's latency, not by its
-/// arithmetic (AVX2 on Zen 3: 35 to 31 ns per receiver, portable 116 to 75).
+/// Horner's eighteen: the kernel's loop waits on this chain more than it computes (AVX2
+/// on Zen 3: 35 to 31 ns per receiver, portable 116 to 75).
 #[inline(always)]
 fn atan01<A: Arith>(t: f64) -> f64 {
     // a[k] is the coefficient of x^k, x = t^2.

@@ -230,9 +230,9 @@ const MAX_LEVEL: usize = 4;
 /// A block of a shooting patch shoots as one polygon to receivers at least this many
 /// times its size away; nearer receivers see its children (the blocks of the next level
 /// within it), so a row next to one edge of a large shooter sees fine blocks there and
-/// coarse ones across the rest. (3 until blocks shot whole sent their light from its
-/// centroid, the first-order term that the extra refinement bought: at 2 the element
-/// rooms move by at most 0.04% and take 20-28% less time.)
+/// coarse ones across the rest. (3 until blocks shot whole sent their light from their
+/// light's centroid, the first-order term that the extra refinement bought: at 2 the
+/// element rooms move by at most 0.04% and take 20-28% less time.)
 const NEAR: f64 = 2.0;
 /// A block of several elements whose uncovered part (`contact`) its convex cut leaves
 /// more than this share of out shoots whole, and counts `SCATTERED_SIZE` times its size
