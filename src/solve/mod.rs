@@ -336,27 +336,26 @@ fn straddles(sm: &SurfaceMesh, covers: &[contact::Quad2], rays: u8) -> Vec<Strad
     let k = usize::from(rays.clamp(1, 4));
     let offsets = visibility::origin_offsets(k);
     let samples = &offsets[..k];
-    for j in 0..rows {
-        for i in 0..cols {
-            let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
-            let free = contact::free_share(s0, s0 + w, t0, t0 + h, covers);
-            if free <= 1e-9 || free >= 1.0 - 1e-9 {
-                continue;
-            }
-            let (mut pieces, mut piece_count) = contact::free_pieces(s0, s0 + w, t0, t0 + h, covers, samples);
-            if piece_count == 0 {
-                // Next to nothing free, but some: the part beyond one edge.
-                let free_point = match contact::uncovered(s0, s0 + w, t0, t0 + h, covers) {
-                    contact::Uncovered::Part { vertices, count, .. } => contact::centroid(&vertices[..count]),
-                    contact::Uncovered::Whole => (sm.receiver_s(i), sm.receiver_t(j)),
-                };
-                pieces[0] = contact::Piece { centroid: free_point, share: 1.0, origins: [free_point; 4] };
-                piece_count = 1;
-            }
-            let receiver = sm.receiver(i, j) as u32 - sm.first_receiver;
-            out.push(Straddle { receiver, free, pieces, piece_count: piece_count as u8 });
+    for ((i, j), free) in free_shares(sm, covers) {
+        if free <= 1e-9 || free >= 1.0 - 1e-9 {
+            continue;
         }
+        let (s0, t0) = (f64::from(i) * w, f64::from(j) * h);
+        let (mut pieces, mut piece_count) = contact::free_pieces(s0, s0 + w, t0, t0 + h, covers, samples);
+        if piece_count == 0 {
+            // Next to nothing free, but some: the part beyond one edge.
+            let free_point = match contact::uncovered(s0, s0 + w, t0, t0 + h, covers) {
+                contact::Uncovered::Part { vertices, count, .. } => contact::centroid(&vertices[..count]),
+                contact::Uncovered::Whole => (sm.receiver_s(i), sm.receiver_t(j)),
+            };
+            pieces[0] = contact::Piece { centroid: free_point, share: 1.0, origins: [free_point; 4] };
+            piece_count = 1;
+        }
+        let receiver = sm.receiver(i, j) as u32 - sm.first_receiver;
+        out.push(Straddle { receiver, free, pieces, piece_count: piece_count as u8 });
     }
+    // In receiver order: a band finds a tile's straddles by searching for its rows.
+    out.sort_unstable_by_key(|st| st.receiver);
     out
 }
 
