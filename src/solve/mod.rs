@@ -84,7 +84,6 @@ use crate::geom::{Aabb, Parallelogram};
 use crate::mesh::{Mesh, SurfaceMesh};
 use crate::scene::{Scene, SolveSettings};
 use kernel::{Frame, Kernel, Polygon, LANES};
-use rayon::prelude::*;
 use visibility::{Cast, Occluders, PlaneCoords, Shadow};
 
 /// Cooperative cancellation: cheap to clone, checked before every shot.
@@ -845,11 +844,11 @@ impl<'m> Solver<'m> {
         self.prepare_shooter(shooter, omega);
         let shot = &self.shooter;
 
-        // Step 1: what each surface receives: the shooter's blocks clipped to its plane,
-        // its candidate occluders and their shadows, surface by surface in parallel. (It
-        // was sequential while a shot's steps began with cold hand-offs to the pool, which
-        // cost more than the work; since solves run inside their pool, in parallel it
-        // takes 2k-e4 0.049-0.057 to 0.042-0.050 s.)
+        // Steps 1 and 2, per receiving surface in parallel (`run_surfaces`): (1) what the
+        // surface receives: the shooter's blocks clipped to its plane, its candidate
+        // occluders and their shadows; then (2) its receivers, band by band (coarse: the
+        // patch quarters). One fork-join a shot instead of one a step: no surface's
+        // bands wait for the slowest surface's step 1.
         let prep = ReceivingContext {
             mesh,
             occluders: &self.occluders,
@@ -862,20 +861,6 @@ impl<'m> Solver<'m> {
             rays,
             scale: self.scale,
         };
-        self.receiving
-            .par_iter_mut()
-            .zip(&self.surfaces)
-            .enumerate()
-            .for_each(|(r, (rec, info))| prep.prepare(r, info, rec));
-        let updates: u64 = mesh
-            .surfaces
-            .iter()
-            .zip(&self.receiving)
-            .filter(|(_, r)| r.active)
-            .map(|(s, _)| s.receiver_count() as u64)
-            .sum();
-
-        // Step 2: the receivers, band by band (coarse: the patch centres).
         let coarse = mesh.patch_count() >= COARSE_PATCHES
             && mesh.element_count() >= COARSE_ELEMENTS * mesh.patch_count()
             && self.unshot_fraction() < COARSE_BELOW;
@@ -883,7 +868,6 @@ impl<'m> Solver<'m> {
             mesh,
             receivers: if coarse { &self.coarse_surfaces } else { &mesh.surfaces },
             surfaces: &self.surfaces,
-            receiving: &self.receiving,
             shooter: &self.shooter,
             rays,
             kernel: self.kernel,
@@ -895,7 +879,14 @@ impl<'m> Solver<'m> {
             (&mut self.receiver_radiosity, &mut self.delta, &self.bands)
         };
         let slices = BandSlices { r: &mut c.r, g: &mut c.g, b: &mut c.b, dr: &mut d.r, dg: &mut d.g, db: &mut d.b };
-        run_bands(bands, slices, 0, &|band, out, scratch| ctx.band(band, out, scratch));
+        run_surfaces(&prep, &ctx, &mut self.receiving, 0, bands, slices, 0);
+        let updates: u64 = mesh
+            .surfaces
+            .iter()
+            .zip(&self.receiving)
+            .filter(|(_, r)| r.active)
+            .map(|(s, _)| s.receiver_count() as u64)
+            .sum();
 
         // Step 3: the shooter keeps what it overshot (negative unshot radiosity, taken
         // back by later shots); the receiving patches gather; the next shooter.
@@ -1347,6 +1338,38 @@ impl<'a> BandSlices<'a> {
 
 /// Runs `op` on every band, splitting the bands between threads (rayon) down to about
 /// `BAND_GRAIN` receivers. `out` starts at receiver `base`.
+/// Steps 1 and 2 of a shot for the receiving surfaces `first..` (`receiving`; `bands`
+/// are theirs, and `out` their receivers from `base` on), split in halves over the
+/// pool: each surface is prepared, then its bands run.
+fn run_surfaces(
+    prep: &ReceivingContext,
+    ctx: &ShotContext,
+    receiving: &mut [Receiving],
+    first: usize,
+    bands: &[Band],
+    out: BandSlices,
+    base: usize,
+) {
+    if receiving.len() > 1 {
+        let mid = receiving.len() / 2;
+        let band_mid = bands.partition_point(|b| (b.surface as usize) < first + mid);
+        let split = bands.get(band_mid).map_or(out.len(), |b| b.start - base);
+        let (ra, rb) = receiving.split_at_mut(mid);
+        let (oa, ob) = out.split_at(split);
+        let (ba, bb) = bands.split_at(band_mid);
+        rayon::join(
+            || run_surfaces(prep, ctx, ra, first, ba, oa, base),
+            || run_surfaces(prep, ctx, rb, first + mid, bb, ob, base + split),
+        );
+        return;
+    }
+    if let Some(rec) = receiving.first_mut() {
+        prep.prepare(first, &ctx.surfaces[first], rec);
+        let rec = &*rec;
+        run_bands(bands, out, base, &|band, out, scratch| ctx.band(rec, band, out, scratch));
+    }
+}
+
 fn run_bands<F>(bands: &[Band], out: BandSlices, base: usize, op: &F)
 where
     F: Fn(&Band, BandSlices, &mut TileBlocks) + Sync,
@@ -1781,7 +1804,6 @@ struct ShotContext<'a> {
     /// The receiving surfaces' grids: the mesh's, or (coarse shots) their patch grids.
     receivers: &'a [SurfaceMesh],
     surfaces: &'a [SurfaceInfo],
-    receiving: &'a [Receiving],
     shooter: &'a Shooter,
     rays: u8,
     kernel: Kernel,
@@ -1792,22 +1814,22 @@ struct ShotContext<'a> {
 impl ShotContext<'_> {
     /// One band's receivers. Compiled for the kernel's instruction set, so the culling
     /// and shading loops vectorise as the kernel does.
-    fn band(&self, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
+    fn band(&self, rec: &Receiving, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
         match self.kernel {
             // SAFETY: `Kernel::detect` chose these variants only where the CPU has the
             // features.
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { band_avx512(self, band, out, scratch) },
+            Kernel::Avx512 => unsafe { band_avx512(self, rec, band, out, scratch) },
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { band_avx2(self, band, out, scratch) },
-            Kernel::Portable => self.band_impl(band, out, scratch),
+            Kernel::Avx2 => unsafe { band_avx2(self, rec, band, out, scratch) },
+            Kernel::Portable => self.band_impl(rec, band, out, scratch),
         }
     }
 
+    /// Band `band` of the surface that `rec` (its step 1) is for.
     #[inline(always)]
-    fn band_impl(&self, band: &Band, out: BandSlices, tile_blocks: &mut TileBlocks) {
+    fn band_impl(&self, rec: &Receiving, band: &Band, out: BandSlices, tile_blocks: &mut TileBlocks) {
         let s = band.surface as usize;
-        let rec = &self.receiving[s];
         if !rec.active {
             return;
         }
@@ -2431,14 +2453,14 @@ impl ShotContext<'_> {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-fn band_avx512(ctx: &ShotContext, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
-    ctx.band_impl(band, out, scratch);
+fn band_avx512(ctx: &ShotContext, rec: &Receiving, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
+    ctx.band_impl(rec, band, out, scratch);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn band_avx2(ctx: &ShotContext, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
-    ctx.band_impl(band, out, scratch);
+fn band_avx2(ctx: &ShotContext, rec: &Receiving, band: &Band, out: BandSlices, scratch: &mut TileBlocks) {
+    ctx.band_impl(rec, band, out, scratch);
 }
 
 /// For the receivers of `tile` whose cells a cover's edge crosses (`straddles`, of the
