@@ -36,21 +36,21 @@
 //! The solve stops when the unshot power is at most `threshold` x the emitted power,
 //! after `max_shots`, or when cancelled.
 //!
-//! A shot runs in three steps, allocation-free once the buffers have grown:
-//! 1. per receiving surface (sequential): the shooter (and its blocks) clipped and
-//!    expressed in the surface's frame (`kernel::Polygon`), the candidate occluders and
-//!    their shadows on the surface's plane (`visibility`);
-//! 2. per band of 8 receiver rows (parallel): per tile of 8 x 8 receivers, the shadows
-//!    that meet it (none: no rays; one covering it: no form factors either), the form
-//!    factors 8 receivers at a time (`kernel`, AVX-512 or AVX2 where the CPU has them),
-//!    point-in-shadow tests for the rays, and the receivers' radiosity (structure of
-//!    arrays);
-//! 3. per chunk of patches (parallel): each element's and patch's share, and the next
-//!    shooter and the unshot total, reduced in a fixed order.
+//! A shot runs in three steps per receiving surface, the surfaces in parallel (one
+//! fork-join a shot), allocation-free once the buffers have grown:
+//! 1. the shooter (and its blocks) clipped and expressed in the surface's frame
+//!    (`kernel::Polygon`), the candidate occluders and their shadows on the surface's
+//!    plane (`visibility`);
+//! 2. per band of 8 receiver rows (in parallel on large surfaces): per tile of 8 x 8
+//!    receivers, the shadows that meet it (none: no rays; one covering it: no form
+//!    factors either), the form factors 8 receivers at a time (`kernel`, AVX-512 or AVX2
+//!    where the CPU has them), point-in-shadow tests for the rays, and the receivers'
+//!    radiosity (structure of arrays);
+//! 3. each of its elements' and patches' share;
 //!
-//! Every receiver, element and patch is computed independently given the shooter, and
-//! reductions run over fixed chunks in a fixed order, so results are bit-identical
-//! whatever the number of threads.
+//! then the next shooter and the unshot total, summed in a fixed order. Every receiver,
+//! element and patch is computed independently given the shooter, so results are
+//! bit-identical whatever the number of threads.
 
 pub mod ambient;
 pub mod contact;
@@ -221,8 +221,7 @@ const BAND_ROWS: u32 = 8;
 /// Below this many receivers a range of bands is not split between threads (the 2k room
 /// measured: 4096, serial, 0.075 s; 1024, 0.060 s; 400, 0.057 s; 200, no better).
 const BAND_GRAIN: usize = 400;
-/// Patches per chunk of the gathering step (fixed, so reductions do not depend on
-/// threads).
+/// Patches per partial sum of the unshot total (`Solver::find_next`).
 const PATCH_CHUNK: usize = 128;
 /// Finest level of a shooting patch's hierarchy (level L cuts it into up to 2^L x 2^L
 /// blocks of elements).
@@ -592,13 +591,6 @@ impl Shooter {
     }
 }
 
-/// Per chunk of patches: unshot power in the chunk, and its largest (power, patch).
-#[derive(Clone, Copy, Debug, Default)]
-struct ChunkPower {
-    total: f64,
-    best: Option<(f64, usize)>,
-}
-
 /// The progressive-refinement state: radiosity per receiver, unshot radiosity per
 /// element, and radiosity and unshot radiosity per patch.
 pub struct Solver<'m> {
@@ -633,14 +625,11 @@ pub struct Solver<'m> {
     pending: Channels,
     surfaces: Vec<SurfaceInfo>,
     bands: Vec<Band>,
-    /// Per chunk of patches, its first element.
-    chunk_elements: Vec<usize>,
     occluders: Occluders,
     /// The current shot.
     shooter: Shooter,
     /// Per surface, for the current shot.
     receiving: Vec<Receiving>,
-    chunks: Vec<ChunkPower>,
     /// Total unshot power and the patch with the most, kept current.
     next: (f64, Option<usize>),
     /// The scene's size, for relative tolerances.
@@ -683,7 +672,6 @@ impl<'m> Solver<'m> {
             }
             bounds = bounds.union(info.bounds);
         }
-        let chunk_elements = (0..n.div_ceil(PATCH_CHUNK)).map(|c| first_element(mesh, c * PATCH_CHUNK)).collect();
         let scale = bounds.extent().max_element().max(bounds.min.abs().max(bounds.max.abs()).max_element());
         let occluders = Occluders::new(mesh);
         for (r, info) in surfaces.iter_mut().enumerate() {
@@ -728,17 +716,15 @@ impl<'m> Solver<'m> {
             receiving: vec![Receiving::default(); mesh.surfaces.len()],
             surfaces,
             bands,
-            chunk_elements,
             occluders,
             shooter: Shooter::new(),
-            chunks: vec![ChunkPower::default(); n.div_ceil(PATCH_CHUNK)],
             next: (0.0, None),
             scale,
             emitted_power,
             shots: 0,
             receiver_updates: 0,
         };
-        solver.gather(None, false);
+        solver.find_next();
         solver
     }
 
@@ -844,11 +830,12 @@ impl<'m> Solver<'m> {
         self.prepare_shooter(shooter, omega);
         let shot = &self.shooter;
 
-        // Steps 1 and 2, per receiving surface in parallel (`run_surfaces`): (1) what the
+        // Per receiving surface, the surfaces in parallel (`run_surfaces`): (1) what the
         // surface receives: the shooter's blocks clipped to its plane, its candidate
-        // occluders and their shadows; then (2) its receivers, band by band (coarse: the
-        // patch quarters). One fork-join a shot instead of one a step: no surface's
-        // bands wait for the slowest surface's step 1.
+        // occluders and their shadows; (2) its receivers, band by band (coarse: the
+        // patch quarters); (3) its elements and patches gather the increments. One
+        // fork-join a shot, not one a step: no surface waits for the slowest one's
+        // step before.
         let prep = ReceivingContext {
             mesh,
             occluders: &self.occluders,
@@ -879,7 +866,22 @@ impl<'m> Solver<'m> {
             (&mut self.receiver_radiosity, &mut self.delta, &self.bands)
         };
         let slices = BandSlices { r: &mut c.r, g: &mut c.g, b: &mut c.b, dr: &mut d.r, dg: &mut d.g, db: &mut d.b };
-        run_surfaces(&prep, &ctx, &mut self.receiving, 0, bands, slices, 0);
+        let gather = GatherContext {
+            mesh,
+            coarse: coarse.then_some(&self.coarse_surfaces[..]),
+            surfaces: &self.surfaces,
+            kernel: self.kernel,
+        };
+        let u = &mut self.element_unshot;
+        let patches = GatherSlices {
+            radiosity: &mut self.radiosity,
+            unshot: &mut self.unshot,
+            power: &mut self.patch_power,
+            ur: &mut u.r,
+            ug: &mut u.g,
+            ub: &mut u.b,
+        };
+        run_surfaces(&prep, &ctx, &gather, &mut self.receiving, 0, bands, slices, 0, patches);
         let updates: u64 = mesh
             .surfaces
             .iter()
@@ -888,8 +890,8 @@ impl<'m> Solver<'m> {
             .map(|(s, _)| s.receiver_count() as u64)
             .sum();
 
-        // Step 3: the shooter keeps what it overshot (negative unshot radiosity, taken
-        // back by later shots); the receiving patches gather; the next shooter.
+        // The shooter keeps what it overshot (negative unshot radiosity, taken back by
+        // later shots); the next shooter.
         let sm = &mesh.surfaces[shooter_surface];
         let first = sm.patch_first_element(shooter - sm.first_patch as usize);
         let count = (sm.elements[0] * sm.elements[1]) as usize;
@@ -900,7 +902,7 @@ impl<'m> Solver<'m> {
         }
         self.unshot[shooter] *= 1.0 - omega;
         self.patch_power[shooter] *= (1.0 - omega).abs();
-        self.gather(Some(shooter), coarse);
+        self.find_next();
         self.shots += 1;
         self.receiver_updates += updates;
     }
@@ -1072,39 +1074,22 @@ impl<'m> Solver<'m> {
         }
     }
 
-    /// Adds the last shot to every receiving element and patch (`shot` is its shooter;
-    /// `None`: no shot, only the unshot total and the next shooter are computed).
-    fn gather(&mut self, shot: Option<usize>, coarse: bool) {
-        let delta = if coarse { &self.coarse_delta } else { &self.delta };
-        let ctx = GatherContext {
-            mesh: self.mesh,
-            receiving: &self.receiving,
-            delta,
-            shot: shot.is_some(),
-            coarse: coarse.then_some(&self.coarse_surfaces[..]),
-            surfaces: &self.surfaces,
-            kernel: self.kernel,
-        };
-        let u = &mut self.element_unshot;
-        let out = GatherSlices {
-            radiosity: &mut self.radiosity,
-            unshot: &mut self.unshot,
-            power: &mut self.patch_power,
-            ur: &mut u.r,
-            ug: &mut u.g,
-            ub: &mut u.b,
-            chunks: &mut self.chunks,
-        };
-        gather_chunks(&ctx, &self.chunk_elements, out, 0);
+    /// The unshot total and the next shooter (`self.next`), from the patches' unshot
+    /// power: summed over fixed chunks of patches in a fixed order, so the total does not
+    /// depend on threads.
+    fn find_next(&mut self) {
         let mut total = 0.0;
         let mut best: Option<(f64, usize)> = None;
-        for c in &self.chunks {
-            total += c.total;
-            if let Some((power, p)) = c.best {
-                if best.is_none_or(|(b, _)| power > b) {
-                    best = Some((power, p));
+        for (c, chunk) in self.patch_power.chunks(PATCH_CHUNK).enumerate() {
+            let mut sum = 0.0;
+            for (k, &power) in chunk.iter().enumerate() {
+                // Negative unshot radiosity (overshot) counts by its size.
+                sum += power;
+                if power > 0.0 && best.is_none_or(|(b, _)| power > b) {
+                    best = Some((power, c * PATCH_CHUNK + k));
                 }
             }
+            total += sum;
         }
         self.next = (total, best.map(|(_, p)| p));
     }
@@ -1254,15 +1239,6 @@ fn receivers_with_pending(
     out
 }
 
-/// The first element of patch `patch` (or the element count, for the patch count).
-fn first_element(mesh: &Mesh, patch: usize) -> usize {
-    if patch >= mesh.patch_count() {
-        return mesh.element_count();
-    }
-    let sm = &mesh.surfaces[mesh.patch_surface[patch] as usize];
-    sm.patch_first_element(patch - sm.first_patch as usize)
-}
-
 /// Which of `parts` equal cuts of `count` elements (part a: `a * count / parts ..
 /// (a + 1) * count / parts`) holds element `i`.
 fn part_of(i: u32, count: u32, parts: u32) -> u32 {
@@ -1322,6 +1298,10 @@ impl<'a> BandSlices<'a> {
         self.r.len()
     }
 
+    fn reborrow(&mut self) -> BandSlices<'_> {
+        BandSlices { r: self.r, g: self.g, b: self.b, dr: self.dr, dg: self.dg, db: self.db }
+    }
+
     fn split_at(self, k: usize) -> (BandSlices<'a>, BandSlices<'a>) {
         let (r1, r2) = self.r.split_at_mut(k);
         let (g1, g2) = self.g.split_at_mut(k);
@@ -1336,40 +1316,52 @@ impl<'a> BandSlices<'a> {
     }
 }
 
-/// Runs `op` on every band, splitting the bands between threads (rayon) down to about
-/// `BAND_GRAIN` receivers. `out` starts at receiver `base`.
-/// Steps 1 and 2 of a shot for the receiving surfaces `first..` (`receiving`; `bands`
-/// are theirs, and `out` their receivers from `base` on), split in halves over the
-/// pool: each surface is prepared, then its bands run.
+/// The three steps of a shot for the receiving surfaces `first..` (`receiving`; `bands`
+/// are theirs, `out` their receivers from `base` on, `patches` their patches and
+/// elements), split in halves over the pool: each surface is prepared (step 1), then
+/// its bands run (step 2), then its elements and patches gather (step 3).
+#[allow(clippy::too_many_arguments)]
 fn run_surfaces(
     prep: &ReceivingContext,
     ctx: &ShotContext,
+    gather: &GatherContext,
     receiving: &mut [Receiving],
     first: usize,
     bands: &[Band],
     out: BandSlices,
     base: usize,
+    patches: GatherSlices,
 ) {
     if receiving.len() > 1 {
         let mid = receiving.len() / 2;
         let band_mid = bands.partition_point(|b| (b.surface as usize) < first + mid);
         let split = bands.get(band_mid).map_or(out.len(), |b| b.start - base);
+        let (sm0, sm1) = (&prep.mesh.surfaces[first], &prep.mesh.surfaces[first + mid]);
+        let (pa, pb) = patches
+            .split_at((sm1.first_patch - sm0.first_patch) as usize, (sm1.first_element - sm0.first_element) as usize);
         let (ra, rb) = receiving.split_at_mut(mid);
         let (oa, ob) = out.split_at(split);
         let (ba, bb) = bands.split_at(band_mid);
         rayon::join(
-            || run_surfaces(prep, ctx, ra, first, ba, oa, base),
-            || run_surfaces(prep, ctx, rb, first + mid, bb, ob, base + split),
+            || run_surfaces(prep, ctx, gather, ra, first, ba, oa, base, pa),
+            || run_surfaces(prep, ctx, gather, rb, first + mid, bb, ob, base + split, pb),
         );
         return;
     }
     if let Some(rec) = receiving.first_mut() {
         prep.prepare(first, &ctx.surfaces[first], rec);
         let rec = &*rec;
-        run_bands(bands, out, base, &|band, out, scratch| ctx.band(rec, band, out, scratch));
+        let mut out = out;
+        run_bands(bands, out.reborrow(), base, &|band, out, scratch| ctx.band(rec, band, out, scratch));
+        if rec.active {
+            let d = Increments { r: out.dr, g: out.dg, b: out.db, base };
+            gather_surface(gather, first, &d, patches);
+        }
     }
 }
 
+/// Runs `op` on every band, splitting the bands between threads (rayon) down to about
+/// `BAND_GRAIN` receivers. `out` starts at receiver `base`.
 fn run_bands<F>(bands: &[Band], out: BandSlices, base: usize, op: &F)
 where
     F: Fn(&Band, BandSlices, &mut TileBlocks) + Sync,
@@ -1398,21 +1390,19 @@ where
     });
 }
 
-/// What step 3 of a shot reads.
+/// What a shot's gathering (step 3) reads.
 struct GatherContext<'a> {
     mesh: &'a Mesh,
-    receiving: &'a [Receiving],
-    delta: &'a Channels,
-    shot: bool,
-    /// A coarse shot: `delta` is per coarse receiver of these surfaces, and their
-    /// elements take their shares of it (`SurfaceInfo::coarse_weights`).
+    /// A coarse shot: the increments are per coarse receiver of these surfaces, and
+    /// their elements take their shares of them (`SurfaceInfo::coarse_weights`).
     coarse: Option<&'a [SurfaceMesh]>,
     surfaces: &'a [SurfaceInfo],
     /// The instruction set the element loops are compiled for.
     kernel: Kernel,
 }
 
-/// A run of chunks of patches, with their elements' unshot radiosity.
+/// The patches of a run of surfaces (radiosity, unshot radiosity, unshot power), with
+/// their elements' unshot radiosity.
 struct GatherSlices<'a> {
     radiosity: &'a mut [DVec3],
     unshot: &'a mut [DVec3],
@@ -1420,205 +1410,170 @@ struct GatherSlices<'a> {
     ur: &'a mut [f64],
     ug: &'a mut [f64],
     ub: &'a mut [f64],
-    chunks: &'a mut [ChunkPower],
 }
 
-/// Gathers chunks `chunks` (whose first elements are `chunk_elements`, globally indexed;
-/// the slices start at chunk `first`), splitting them between threads.
-fn gather_chunks(ctx: &GatherContext, chunk_elements: &[usize], out: GatherSlices, first: usize) {
-    let count = out.chunks.len();
-    if count > 1 {
-        let mid = count / 2;
-        let patch_split = mid * PATCH_CHUNK;
-        let element_split = chunk_elements[first + mid] - chunk_elements[first];
-        let (r1, r2) = out.radiosity.split_at_mut(patch_split);
-        let (u1, u2) = out.unshot.split_at_mut(patch_split);
-        let (p1, p2) = out.power.split_at_mut(patch_split);
-        let (ur1, ur2) = out.ur.split_at_mut(element_split);
-        let (ug1, ug2) = out.ug.split_at_mut(element_split);
-        let (ub1, ub2) = out.ub.split_at_mut(element_split);
-        let (c1, c2) = out.chunks.split_at_mut(mid);
-        let a = GatherSlices { radiosity: r1, unshot: u1, power: p1, ur: ur1, ug: ug1, ub: ub1, chunks: c1 };
-        let b = GatherSlices { radiosity: r2, unshot: u2, power: p2, ur: ur2, ug: ug2, ub: ub2, chunks: c2 };
-        rayon::join(
-            || gather_chunks(ctx, chunk_elements, a, first),
-            || gather_chunks(ctx, chunk_elements, b, first + mid),
-        );
-        return;
+impl<'a> GatherSlices<'a> {
+    /// The first `patches` patches and their first `elements` elements, and the rest.
+    fn split_at(self, patches: usize, elements: usize) -> (GatherSlices<'a>, GatherSlices<'a>) {
+        let (r1, r2) = self.radiosity.split_at_mut(patches);
+        let (u1, u2) = self.unshot.split_at_mut(patches);
+        let (p1, p2) = self.power.split_at_mut(patches);
+        let (ur1, ur2) = self.ur.split_at_mut(elements);
+        let (ug1, ug2) = self.ug.split_at_mut(elements);
+        let (ub1, ub2) = self.ub.split_at_mut(elements);
+        (
+            GatherSlices { radiosity: r1, unshot: u1, power: p1, ur: ur1, ug: ug1, ub: ub1 },
+            GatherSlices { radiosity: r2, unshot: u2, power: p2, ur: ur2, ug: ug2, ub: ub2 },
+        )
     }
-    if count == 1 {
-        let GatherSlices { radiosity, unshot, power, ur, ug, ub, chunks } = out;
-        let first_element = chunk_elements[first];
-        let patches = [radiosity, unshot];
-        let (p, e, u) = (first * PATCH_CHUNK, first_element, [ur, ug, ub]);
-        chunks[0] = match ctx.kernel {
-            // SAFETY: `Kernel::detect` chose these variants only where the CPU has the
-            // features.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { gather_chunk_avx512(ctx, p, e, patches, power, u) },
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { gather_chunk_avx2(ctx, p, e, patches, power, u) },
-            Kernel::Portable => gather_chunk(ctx, p, e, patches, power, u),
-        };
+}
+
+/// One receiving surface's increments from a shot, from its first receiver on (of the
+/// grid shot: elements, or a coarse shot's quarters).
+struct Increments<'a> {
+    r: &'a [f64],
+    g: &'a [f64],
+    b: &'a [f64],
+    /// The index of the surface's first receiver in the whole grid.
+    base: usize,
+}
+
+impl Increments<'_> {
+    #[inline(always)]
+    fn get(&self, k: usize) -> DVec3 {
+        let k = k - self.base;
+        DVec3::new(self.r[k], self.g[k], self.b[k])
+    }
+}
+
+/// Adds a shot's increments `d` to surface `s`'s elements and patches (`out`: its
+/// own), and sets its patches' unshot power.
+fn gather_surface(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlices) {
+    match ctx.kernel {
+        // SAFETY: `Kernel::detect` chose these variants only where the CPU has the
+        // features.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 => unsafe { gather_surface_avx512(ctx, s, d, out) },
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => unsafe { gather_surface_avx2(ctx, s, d, out) },
+        Kernel::Portable => gather_surface_impl(ctx, s, d, out),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-fn gather_chunk_avx512(
-    ctx: &GatherContext,
-    first_patch: usize,
-    first_element: usize,
-    patches: [&mut [DVec3]; 2],
-    power: &mut [f64],
-    unshot: [&mut [f64]; 3],
-) -> ChunkPower {
-    gather_chunk(ctx, first_patch, first_element, patches, power, unshot)
+fn gather_surface_avx512(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlices) {
+    gather_surface_impl(ctx, s, d, out);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn gather_chunk_avx2(
-    ctx: &GatherContext,
-    first_patch: usize,
-    first_element: usize,
-    patches: [&mut [DVec3]; 2],
-    power: &mut [f64],
-    unshot: [&mut [f64]; 3],
-) -> ChunkPower {
-    gather_chunk(ctx, first_patch, first_element, patches, power, unshot)
+fn gather_surface_avx2(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlices) {
+    gather_surface_impl(ctx, s, d, out);
 }
 
-/// One chunk of patches, from patch `first_patch` (whose first element is
-/// `first_element`).
 #[inline(always)]
-fn gather_chunk(
-    ctx: &GatherContext,
-    first_patch: usize,
-    first_element: usize,
-    [radiosity, unshot]: [&mut [DVec3]; 2],
-    power: &mut [f64],
-    [ur, ug, ub]: [&mut [f64]; 3],
-) -> ChunkPower {
+fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlices) {
     let mesh = ctx.mesh;
-    let end = first_patch + radiosity.len();
-    let mut power_out = ChunkPower::default();
-    let mut p = first_patch;
-    let d = ctx.delta;
-    // Surface by surface: each is a contiguous run of patches.
-    while p < end {
-        let s = mesh.patch_surface[p] as usize;
-        let sm = &mesh.surfaces[s];
-        let run = p..(sm.first_patch as usize + sm.patch_count()).min(end);
-        if ctx.shot && ctx.receiving[s].active {
-            let [m, n] = sm.elements;
-            let per_patch = (m * n) as usize;
-            let cols = sm.receiver_grid().0 as usize;
-            // Patch (pi, pj) of the surface, stepped along (no division per patch).
-            let start = run.start - sm.first_patch as usize;
-            let (mut pi, mut pj) = ((start % sm.u as usize) as u32, (start / sm.u as usize) as u32);
-            for q in run.clone() {
-                let local = q - sm.first_patch as usize;
-                if pi == sm.u {
-                    (pi, pj) = (0, pj + 1);
-                }
-                let (pi_here, pj_here) = (pi, pj);
-                pi += 1;
-                let (pi, pj) = (pi_here, pj_here);
-                let e0 = sm.patch_first_element(local) - first_element;
-                let mut sum = DVec3::ZERO;
-                // The patch's unshot power, element by element (overshooting can leave
-                // elements of both signs, which a patch mean would hide).
-                let size;
-                if let Some(coarse) = ctx.coarse {
-                    // Each quarter's elements: its coarse receiver's increment (the
-                    // quarters of `coarse_receiver`).
-                    let csm = &coarse[s];
-                    let [cm, cn] = csm.elements;
-                    let mut sizes = Lanes::default();
-                    for b in 0..cn {
-                        for a in 0..cm {
-                            let inc = d.get(csm.receiver(pi * cm + a, pj * cn + b));
-                            let (i0, i1) = ((a * m).div_ceil(cm), ((a + 1) * m).div_ceil(cm));
-                            for j in (b * n).div_ceil(cn)..((b + 1) * n).div_ceil(cn) {
-                                let e = e0 + (j * m) as usize;
-                                let run = e + i0 as usize..e + i1 as usize;
-                                let weights = &ctx.surfaces[s].coarse_weights;
-                                if weights.is_empty() {
-                                    sum += inc * f64::from(i1 - i0);
-                                    let rows = [&mut ur[run.clone()], &mut ug[run.clone()], &mut ub[run]];
-                                    add_constant(rows, inc, &mut sizes);
-                                } else {
-                                    // A surface others lie on: each element its share.
-                                    let local = run.start + first_element - sm.first_element as usize;
-                                    for (k, &w) in run.clone().zip(&weights[local..]) {
-                                        let v = inc * w;
-                                        sum += v;
-                                        (ur[k], ug[k], ub[k]) = (ur[k] + v.x, ug[k] + v.y, ub[k] + v.z);
-                                        sizes.add(k - run.start, ur[k].abs() + ug[k].abs() + ub[k].abs());
-                                    }
-                                }
+    let GatherSlices { radiosity, unshot, power, ur, ug, ub } = out;
+    let sm = &mesh.surfaces[s];
+    let (first_patch, first_element) = (sm.first_patch as usize, sm.first_element as usize);
+    let run = first_patch..first_patch + sm.patch_count();
+    let [m, n] = sm.elements;
+    let per_patch = (m * n) as usize;
+    let cols = sm.receiver_grid().0 as usize;
+    // Patch (pi, pj) of the surface, stepped along (no division per patch).
+    let (mut pi, mut pj) = (0, 0);
+    for q in run {
+        let local = q - sm.first_patch as usize;
+        if pi == sm.u {
+            (pi, pj) = (0, pj + 1);
+        }
+        let (pi_here, pj_here) = (pi, pj);
+        pi += 1;
+        let (pi, pj) = (pi_here, pj_here);
+        let e0 = sm.patch_first_element(local) - first_element;
+        let mut sum = DVec3::ZERO;
+        // The patch's unshot power, element by element (overshooting can leave
+        // elements of both signs, which a patch mean would hide).
+        let size;
+        if let Some(coarse) = ctx.coarse {
+            // Each quarter's elements: its coarse receiver's increment (the
+            // quarters of `coarse_receiver`).
+            let csm = &coarse[s];
+            let [cm, cn] = csm.elements;
+            let mut sizes = Lanes::default();
+            for b in 0..cn {
+                for a in 0..cm {
+                    let inc = d.get(csm.receiver(pi * cm + a, pj * cn + b));
+                    let (i0, i1) = ((a * m).div_ceil(cm), ((a + 1) * m).div_ceil(cm));
+                    for j in (b * n).div_ceil(cn)..((b + 1) * n).div_ceil(cn) {
+                        let e = e0 + (j * m) as usize;
+                        let run = e + i0 as usize..e + i1 as usize;
+                        let weights = &ctx.surfaces[s].coarse_weights;
+                        if weights.is_empty() {
+                            sum += inc * f64::from(i1 - i0);
+                            let rows = [&mut ur[run.clone()], &mut ug[run.clone()], &mut ub[run]];
+                            add_constant(rows, inc, &mut sizes);
+                        } else {
+                            // A surface others lie on: each element its share.
+                            for (k, &w) in run.clone().zip(&weights[run.start..]) {
+                                let v = inc * w;
+                                sum += v;
+                                (ur[k], ug[k], ub[k]) = (ur[k] + v.x, ug[k] + v.y, ub[k] + v.z);
+                                sizes.add(k - run.start, ur[k].abs() + ug[k].abs() + ub[k].abs());
                             }
                         }
                     }
-                    size = sizes.total();
-                } else if sm.vertex_receivers {
-                    // Each element: the mean of its four vertices (where covers lie on the
-                    // surface, `SurfaceInfo::corner_weights`).
-                    let base = sm.receiver(pi * m, pj * n);
-                    let corners = &ctx.surfaces[s].corner_weights;
-                    let mut sizes = Lanes::default();
-                    for j in 0..n as usize {
-                        let row = base + j * cols;
-                        for i in 0..m as usize {
-                            let k = row + i;
-                            let e = e0 + j * m as usize + i;
-                            let w = corners.get(e + first_element - sm.first_element as usize).unwrap_or(&[0.25; 4]);
-                            let ks = [k, k + 1, k + cols, k + cols + 1];
-                            let at = |c: &[f64]| ks.iter().zip(w).map(|(&k, w)| w * c[k]).sum::<f64>();
-                            let inc = DVec3::new(at(&d.r), at(&d.g), at(&d.b));
-                            ur[e] += inc.x;
-                            ug[e] += inc.y;
-                            ub[e] += inc.z;
-                            sizes.add(i, ur[e].abs() + ug[e].abs() + ub[e].abs());
-                            sum += inc;
-                        }
-                    }
-                    size = sizes.total();
-                } else {
-                    // Each element is its centre's receiver: row by row, slices that
-                    // line up (so the loop vectorises).
-                    // (Sums in lanes: one running sum would chain every addition.)
-                    let base = sm.receiver(pi * m, pj * n);
-                    let m = m as usize;
-                    let (mut sizes, mut sr, mut sg, mut sb) =
-                        (Lanes::default(), Lanes::default(), Lanes::default(), Lanes::default());
-                    for j in 0..n as usize {
-                        let (k, e) = (base + j * cols, e0 + j * m);
-                        let (dr, dg, db) = (&d.r[k..k + m], &d.g[k..k + m], &d.b[k..k + m]);
-                        let (er, eg, eb) = (&mut ur[e..e + m], &mut ug[e..e + m], &mut ub[e..e + m]);
-                        add_row([er, eg, eb], [dr, dg, db], &mut sizes, [&mut sr, &mut sg, &mut sb]);
-                    }
-                    size = sizes.total();
-                    sum = DVec3::new(sr.total(), sg.total(), sb.total());
                 }
-                let inc = sum / per_patch as f64;
-                radiosity[q - first_patch] += inc;
-                unshot[q - first_patch] += inc;
-                power[q - first_patch] = size / per_patch as f64 * mesh.patch_area[q];
             }
-        }
-        for q in run.clone() {
-            // Negative unshot radiosity (overshot) counts by its size.
-            let power = power[q - first_patch];
-            power_out.total += power;
-            if power > 0.0 && power_out.best.is_none_or(|(best, _)| power > best) {
-                power_out.best = Some((power, q));
+            size = sizes.total();
+        } else if sm.vertex_receivers {
+            // Each element: the mean of its four vertices (where covers lie on the
+            // surface, `SurfaceInfo::corner_weights`).
+            let base = sm.receiver(pi * m, pj * n) - d.base;
+            let corners = &ctx.surfaces[s].corner_weights;
+            let mut sizes = Lanes::default();
+            for j in 0..n as usize {
+                let row = base + j * cols;
+                for i in 0..m as usize {
+                    let k = row + i;
+                    let e = e0 + j * m as usize + i;
+                    let w = corners.get(e).unwrap_or(&[0.25; 4]);
+                    let ks = [k, k + 1, k + cols, k + cols + 1];
+                    let at = |c: &[f64]| ks.iter().zip(w).map(|(&k, w)| w * c[k]).sum::<f64>();
+                    let inc = DVec3::new(at(d.r), at(d.g), at(d.b));
+                    ur[e] += inc.x;
+                    ug[e] += inc.y;
+                    ub[e] += inc.z;
+                    sizes.add(i, ur[e].abs() + ug[e].abs() + ub[e].abs());
+                    sum += inc;
+                }
             }
+            size = sizes.total();
+        } else {
+            // Each element is its centre's receiver: row by row, slices that
+            // line up (so the loop vectorises).
+            // (Sums in lanes: one running sum would chain every addition.)
+            let base = sm.receiver(pi * m, pj * n) - d.base;
+            let m = m as usize;
+            let (mut sizes, mut sr, mut sg, mut sb) =
+                (Lanes::default(), Lanes::default(), Lanes::default(), Lanes::default());
+            for j in 0..n as usize {
+                let (k, e) = (base + j * cols, e0 + j * m);
+                let (dr, dg, db) = (&d.r[k..k + m], &d.g[k..k + m], &d.b[k..k + m]);
+                let (er, eg, eb) = (&mut ur[e..e + m], &mut ug[e..e + m], &mut ub[e..e + m]);
+                add_row([er, eg, eb], [dr, dg, db], &mut sizes, [&mut sr, &mut sg, &mut sb]);
+            }
+            size = sizes.total();
+            sum = DVec3::new(sr.total(), sg.total(), sb.total());
         }
-        p = run.end;
+        let inc = sum / per_patch as f64;
+        let p = q - first_patch;
+        radiosity[p] += inc;
+        unshot[p] += inc;
+        power[p] = size / per_patch as f64 * mesh.patch_area[q];
     }
-    power_out
 }
 
 /// A sum kept in `LANES` independent parts (by index), added up in a fixed order at the
