@@ -85,6 +85,39 @@ fn perpendicular_unit_squares_sharing_an_edge_tend_to_the_catalogue_value() {
     assert!((mean - 0.20004).abs() <= 0.01 * 0.20004, "{mean}");
 }
 
+/// Howell's catalogue C-14: from a w x l rectangle to a perpendicular h x l one sharing
+/// its edge of length l.
+fn perpendicular_common_edge(w: f64, h: f64, l: f64) -> f64 {
+    let (w, h) = (w / l, h / l);
+    let (w2, h2) = (w * w, h * h);
+    let d = (w2 + h2).sqrt();
+    let log = ((1.0 + w2) * (1.0 + h2) / (1.0 + w2 + h2)).ln()
+        + w2 * (w2 * (1.0 + w2 + h2) / ((1.0 + w2) * (w2 + h2))).ln()
+        + h2 * (h2 * (1.0 + h2 + w2) / ((1.0 + h2) * (h2 + w2))).ln();
+    (w * (1.0 / w).atan() + h * (1.0 / h).atan() - d * (1.0 / d).atan() + log / 4.0) / (PI * w)
+}
+
+#[test]
+fn a_cell_the_shooters_plane_crosses_gets_the_light_in_front_of_it() {
+    // A unit square wall standing on a unit square floor at x = x0, facing +x, across a
+    // middle column of 5 (0.4 to 0.6): only the floor in front of it sees it (Howell
+    // C-14 over that part). At its centre the crossed column was wholly lit or wholly
+    // dark (-7% to -25% of the floor's light).
+    assert!((perpendicular_common_edge(1.0, 1.0, 1.0) - 0.20004).abs() < 1e-5);
+    for x0 in [0.52, 0.55, 0.58] {
+        let exact = perpendicular_common_edge(1.0 - x0, 1.0, 1.0) * (1.0 - x0);
+        let wall = format!("{{{{{x0} 0 0}} {{{x0} 1 0}} {{{x0} 0 1}}}}");
+        let floor = "{{0 0 0} {1 0 0} {0 1 0}}";
+        let (f, a) = receiver_form_factors(&pair_script(&wall, floor, 5, 0, ""));
+        let patches = area_mean(&f, &a);
+        let (f, a, _) = receiver_form_factors_elements(&pair_script_elements(&wall, floor, 1, 5, "centres", 0, ""));
+        let elements = area_mean(&f, &a);
+        for (what, mean) in [("patches", patches), ("elements", elements)] {
+            assert!((mean - exact).abs() <= 0.01 * exact, "x0 = {x0}, {what}: {mean} vs {exact}");
+        }
+    }
+}
+
 /// A closed unit cube, every face inward-facing, subdivided n x n.
 fn closed_box(material: &str, n: u32, threshold: f64) -> String {
     let faces = [

@@ -470,6 +470,10 @@ struct Receiving {
     /// The shooter as a point in the surface's frame, for the point-to-point form factor
     /// far tiles interpolate against.
     point: PointShooter,
+    /// Where the shooter's plane crosses the surface: `[a, b, c]` with `a s + b t + c`
+    /// the height above that plane at (s, t). A receiver whose cell it crosses gets the
+    /// light on its part in front only.
+    horizon: Option<[f64; 3]>,
 }
 
 impl Receiving {
@@ -1239,6 +1243,42 @@ fn receivers_with_pending(
     out
 }
 
+/// The part of the cell `[s0, s1] x [t0, t1]` where `h[0] s + h[1] t + h[2] > 0`, if the
+/// line `h = 0` crosses it: its share of the cell's area and its centroid.
+fn part_in_front(h: &[f64; 3], s0: f64, s1: f64, t0: f64, t1: f64) -> Option<(f64, (f64, f64))> {
+    let corners = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
+    let height = |(s, t): (f64, f64)| h[0] * s + h[1] * t + h[2];
+    let heights = corners.map(height);
+    if heights.iter().all(|&v| v > 0.0) || heights.iter().all(|&v| v <= 0.0) {
+        return None;
+    }
+    let mut part = [(0.0, 0.0); 5];
+    let mut n = 0;
+    for k in 0..4 {
+        let (a, b) = (corners[k], corners[(k + 1) % 4]);
+        let (ha, hb) = (heights[k], heights[(k + 1) % 4]);
+        if ha > 0.0 {
+            part[n] = a;
+            n += 1;
+        }
+        if (ha > 0.0) != (hb > 0.0) {
+            let u = ha / (ha - hb);
+            part[n] = (a.0 + u * (b.0 - a.0), a.1 + u * (b.1 - a.1));
+            n += 1;
+        }
+    }
+    let (mut area, mut cs, mut ct) = (0.0, 0.0, 0.0);
+    for k in 0..n {
+        let ((x0, y0), (x1, y1)) = (part[k], part[(k + 1) % n]);
+        let cross = x0 * y1 - x1 * y0;
+        area += cross;
+        cs += (x0 + x1) * cross;
+        ct += (y0 + y1) * cross;
+    }
+    let cell = (s1 - s0) * (t1 - t0);
+    (area > 0.0 && cell > 0.0).then(|| (0.5 * area / cell, (cs / (3.0 * area), ct / (3.0 * area))))
+}
+
 /// Which of `parts` equal cuts of `count` elements (part a: `a * count / parts ..
 /// (a + 1) * count / parts`) holds element `i`.
 fn part_of(i: u32, count: u32, parts: u32) -> u32 {
@@ -1711,6 +1751,13 @@ impl ReceivingContext<'_> {
             }
         }
         rec.active = true;
+        let shape = &sm.shape;
+        let h0 = normal.dot(shape.origin - corners[0]);
+        let (hs, ht) = (normal.dot(shape.edge_s), normal.dot(shape.edge_t));
+        let heights = [h0, h0 + hs, h0 + ht, h0 + hs + ht];
+        let tolerance = 1e-9 * self.scale;
+        rec.horizon =
+            (heights.iter().any(|&h| h > tolerance) && heights.iter().any(|&h| h < -tolerance)).then_some([hs, ht, h0]);
         let count = if sm.has_elements { shot.sample_count } else { 1 };
         let mut targets = if sm.has_elements { shot.samples } else { [shot.center; 4] };
         for target in &mut targets[..count] {
@@ -1845,8 +1892,22 @@ impl ShotContext<'_> {
             // per receiver), so eight exact values (its corners and edge midpoints) give
             // the rest by quadratic serendipity interpolation, at an eighth of the
             // kernel's work.
+            // Not where the shooter's plane crosses the tile: there the form factors fall
+            // to nothing along a line, which no quadratic follows.
             let xi = tile_xi(&tile, &ss);
-            let far = !matches!(view, View::Blocked) && self.far_tile(sm, &tile, &ss, rec.levels);
+            let (t_lo, t_hi) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow.max(2) - 1));
+            let half_cell = {
+                let (c, r) = sm.element_grid();
+                (0.5 / f64::from(c), 0.5 / f64::from(r))
+            };
+            let crossed = rec.horizon.is_some_and(|h| {
+                let (s0, s1) = (ss[0] - half_cell.0, ss[(ncol - 1) as usize] + half_cell.0);
+                let (t0, t1) =
+                    (sm.receiver_t(tile.row0) - half_cell.1, sm.receiver_t(tile.row0 + tile.nrow - 1) + half_cell.1);
+                part_in_front(&h, s0, s1, t0, t1).is_some()
+            });
+            let smooth = !crossed && !matches!(view, View::Blocked);
+            let far = smooth && self.far_tile(sm, &tile, &ss, rec.levels);
             let nodes = match rec.polygon(0) {
                 Some(poly) if far && poly.is_whole_quad() => self.tile_nodes(sm, info, &tile, &ss, poly, &rec.point),
                 _ => None,
@@ -1854,12 +1915,7 @@ impl ShotContext<'_> {
             let far = nodes.is_some();
             // Near the shooter: the blocks far from the whole tile interpolate as the
             // whole shooter does for far tiles; the rows refine the others.
-            let split = if far || matches!(view, View::Blocked) {
-                None
-            } else {
-                self.split_blocks(sm, info, &tile, &ss, rec, tile_blocks)
-            };
-            let (t_lo, t_hi) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow.max(2) - 1));
+            let split = if far || !smooth { None } else { self.split_blocks(sm, info, &tile, &ss, rec, tile_blocks) };
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
                 let row = r * cols_us + col0 as usize;
                 let mut delta = [[0.0f64; LANES]; 3];
@@ -1907,6 +1963,25 @@ impl ShotContext<'_> {
                                 }
                             } else {
                                 weight[l] = 0.0;
+                            }
+                        }
+                        // A cell the shooter's plane crosses gets the light on its part in
+                        // front only, taking its form factors at that part's centroid (at
+                        // its centre, a cell half behind a block's face lit by it took the
+                        // face's light over all of itself).
+                        if let (0, Some(h), false) = (piece, rec.horizon, sm.vertex_receivers) {
+                            for l in 0..LANES {
+                                if pieces(l).is_some() {
+                                    continue;
+                                }
+                                let (s0, s1) = (ss[l] - half_cell.0, ss[l] + half_cell.0);
+                                let (t0, t1) = (t - half_cell.1, t + half_cell.1);
+                                if let Some((share, (fs, ft))) = part_in_front(&h, s0, s1, t0, t1) {
+                                    xp[l] = fs * info.sx + ft * info.tx;
+                                    yp[l] = ft * info.ty;
+                                    box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
+                                    weight[l] = share;
+                                }
                             }
                         }
                         let (x, y, row_box, vr) = (&xp, &yp, &box_p, &vp);
