@@ -1079,8 +1079,8 @@ impl<'m> Solver<'m> {
     }
 
     /// The unshot total and the next shooter (`self.next`), from the patches' unshot
-    /// power: summed over fixed chunks of patches in a fixed order, so the total does not
-    /// depend on threads.
+    /// power, in patch order (ties go to the lower index); the total summed in partial
+    /// sums of `PATCH_CHUNK` patches (less rounding than one running sum).
     fn find_next(&mut self) {
         let mut total = 0.0;
         let mut best: Option<(f64, usize)> = None;
@@ -1243,40 +1243,64 @@ fn receivers_with_pending(
     out
 }
 
-/// The part of the cell `[s0, s1] x [t0, t1]` where `h[0] s + h[1] t + h[2] > 0`, if the
-/// line `h = 0` crosses it: its share of the cell's area and its centroid.
-fn part_in_front(h: &[f64; 3], s0: f64, s1: f64, t0: f64, t1: f64) -> Option<(f64, (f64, f64))> {
-    let corners = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
+/// The part of the cell `[s0, s1] x [t0, t1]` where `h = h[0] s + h[1] t + h[2] > 0`, if
+/// the line `h = 0` crosses the cell, as two parts: below and above half the cell's
+/// greatest `h`. Each with its share of the cell's area and its centroid (a part of no
+/// area: share 0 at the other's centroid).
+fn parts_in_front(h: &[f64; 3], s0: f64, s1: f64, t0: f64, t1: f64) -> Option<[(f64, (f64, f64)); 2]> {
+    let cell = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
     let height = |(s, t): (f64, f64)| h[0] * s + h[1] * t + h[2];
-    let heights = corners.map(height);
-    if heights.iter().all(|&v| v > 0.0) || heights.iter().all(|&v| v <= 0.0) {
+    let top = cell.iter().map(|&p| height(p)).fold(f64::NEG_INFINITY, f64::max);
+    if top <= 0.0 || cell.iter().all(|&p| height(p) > 0.0) {
         return None;
     }
-    let mut part = [(0.0, 0.0); 5];
+    let area = (s1 - s0) * (t1 - t0);
+    let (mut front, mut near, mut far) = ([(0.0, 0.0); 8], [(0.0, 0.0); 8], [(0.0, 0.0); 8]);
+    let n = clip_polygon(&cell, &|p| height(p), &mut front);
+    let near_n = clip_polygon(&front[..n], &|p| 0.5 * top - height(p), &mut near);
+    let far_n = clip_polygon(&front[..n], &|p| height(p) - 0.5 * top, &mut far);
+    let (a_near, c_near) = area_centroid(&near[..near_n]);
+    let (a_far, c_far) = area_centroid(&far[..far_n]);
+    if area <= 0.0 || a_near + a_far <= 0.0 {
+        return None;
+    }
+    let (c_near, c_far) = (if a_near > 0.0 { c_near } else { c_far }, if a_far > 0.0 { c_far } else { c_near });
+    Some([(a_near / area, c_near), (a_far / area, c_far)])
+}
+
+/// `poly`'s part where `f > 0` (convex in, convex out), into `out`; its vertex count.
+fn clip_polygon(poly: &[(f64, f64)], f: &dyn Fn((f64, f64)) -> f64, out: &mut [(f64, f64); 8]) -> usize {
     let mut n = 0;
-    for k in 0..4 {
-        let (a, b) = (corners[k], corners[(k + 1) % 4]);
-        let (ha, hb) = (heights[k], heights[(k + 1) % 4]);
-        if ha > 0.0 {
-            part[n] = a;
+    for k in 0..poly.len() {
+        let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+        let (fa, fb) = (f(a), f(b));
+        if fa > 0.0 && n < out.len() {
+            out[n] = a;
             n += 1;
         }
-        if (ha > 0.0) != (hb > 0.0) {
-            let u = ha / (ha - hb);
-            part[n] = (a.0 + u * (b.0 - a.0), a.1 + u * (b.1 - a.1));
+        if (fa > 0.0) != (fb > 0.0) && n < out.len() {
+            let u = fa / (fa - fb);
+            out[n] = (a.0 + u * (b.0 - a.0), a.1 + u * (b.1 - a.1));
             n += 1;
         }
     }
-    let (mut area, mut cs, mut ct) = (0.0, 0.0, 0.0);
-    for k in 0..n {
-        let ((x0, y0), (x1, y1)) = (part[k], part[(k + 1) % n]);
+    n
+}
+
+/// A polygon's area and centroid (shoelace); area 0 for fewer than three vertices.
+fn area_centroid(poly: &[(f64, f64)]) -> (f64, (f64, f64)) {
+    let (mut twice, mut cs, mut ct) = (0.0, 0.0, 0.0);
+    for k in 0..poly.len() {
+        let ((x0, y0), (x1, y1)) = (poly[k], poly[(k + 1) % poly.len()]);
         let cross = x0 * y1 - x1 * y0;
-        area += cross;
+        twice += cross;
         cs += (x0 + x1) * cross;
         ct += (y0 + y1) * cross;
     }
-    let cell = (s1 - s0) * (t1 - t0);
-    (area > 0.0 && cell > 0.0).then(|| (0.5 * area / cell, (cs / (3.0 * area), ct / (3.0 * area))))
+    if twice.abs() <= 0.0 {
+        return (0.0, (0.0, 0.0));
+    }
+    (0.5 * twice.abs(), (cs / (3.0 * twice), ct / (3.0 * twice)))
 }
 
 /// Which of `parts` equal cuts of `count` elements (part a: `a * count / parts ..
@@ -1904,7 +1928,7 @@ impl ShotContext<'_> {
                 let (s0, s1) = (ss[0] - half_cell.0, ss[(ncol - 1) as usize] + half_cell.0);
                 let (t0, t1) =
                     (sm.receiver_t(tile.row0) - half_cell.1, sm.receiver_t(tile.row0 + tile.nrow - 1) + half_cell.1);
-                part_in_front(&h, s0, s1, t0, t1).is_some()
+                parts_in_front(&h, s0, s1, t0, t1).is_some()
             });
             let smooth = !crossed && !matches!(view, View::Blocked);
             let far = smooth && self.far_tile(sm, &tile, &ss, rec.levels);
@@ -1940,7 +1964,25 @@ impl ShotContext<'_> {
                     // slot between two blocks), and around a cover's corner one point
                     // cannot stand for both arms of the L. A row evaluates once per piece
                     // of its most divided element.
-                    let most = (0..LANES).filter_map(pieces).map(|st| usize::from(st.piece_count)).max().unwrap_or(0);
+                    let mut most =
+                        (0..LANES).filter_map(pieces).map(|st| usize::from(st.piece_count)).max().unwrap_or(0);
+                    // A cell the shooter's plane crosses gets the light on its part in
+                    // front only, in two parts by their height above that plane (the
+                    // light falls steeply towards it), each taking its form factors at
+                    // its centroid. (At its centre, a cell half behind a block's face lit
+                    // by it took the face's light over all of itself, or none.)
+                    let mut halves = [None; LANES];
+                    if let (Some(h), false) = (rec.horizon, sm.vertex_receivers) {
+                        for (l, half) in halves.iter_mut().enumerate() {
+                            if pieces(l).is_none() {
+                                let (s0, s1) = (ss[l] - half_cell.0, ss[l] + half_cell.0);
+                                *half = parts_in_front(&h, s0, s1, t - half_cell.1, t + half_cell.1);
+                            }
+                        }
+                        if halves.iter().any(Option::is_some) {
+                            most = most.max(2);
+                        }
+                    }
                     for piece in 0..most.max(1) {
                         let (mut xp, mut yp, mut box_p) = (x, y, row_box);
                         let mut weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
@@ -1965,24 +2007,13 @@ impl ShotContext<'_> {
                                 weight[l] = 0.0;
                             }
                         }
-                        // A cell the shooter's plane crosses gets the light on its part in
-                        // front only, taking its form factors at that part's centroid (at
-                        // its centre, a cell half behind a block's face lit by it took the
-                        // face's light over all of itself).
-                        if let (0, Some(h), false) = (piece, rec.horizon, sm.vertex_receivers) {
-                            for l in 0..LANES {
-                                if pieces(l).is_some() {
-                                    continue;
-                                }
-                                let (s0, s1) = (ss[l] - half_cell.0, ss[l] + half_cell.0);
-                                let (t0, t1) = (t - half_cell.1, t + half_cell.1);
-                                if let Some((share, (fs, ft))) = part_in_front(&h, s0, s1, t0, t1) {
-                                    xp[l] = fs * info.sx + ft * info.tx;
-                                    yp[l] = ft * info.ty;
-                                    box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
-                                    weight[l] = share;
-                                }
-                            }
+                        for (l, half) in halves.iter().enumerate() {
+                            let Some(parts) = half else { continue };
+                            let (share, (fs, ft)) = parts[piece.min(1)];
+                            xp[l] = fs * info.sx + ft * info.tx;
+                            yp[l] = ft * info.ty;
+                            box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
+                            weight[l] = if piece < 2 { share } else { 0.0 };
                         }
                         let (x, y, row_box, vr) = (&xp, &yp, &box_p, &vp);
                         // The light the row's receivers at local (x, y) get (before their
