@@ -2710,6 +2710,36 @@ mod tests {
     use crate::scene::Limits;
 
     #[test]
+    fn a_cell_splits_in_front_of_the_shooters_plane_into_two_parts_by_height() {
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        // (h, cell): the two parts' shares and centroids, or no crossing.
+        type Parts = Option<[(f64, (f64, f64)); 2]>;
+        let cases: [([f64; 3], [f64; 4], Parts); 5] = [
+            // h = s - 0.3 on the unit cell: in front for s > 0.3, greatest h 0.7.
+            ([1.0, 0.0, -0.3], [0.0, 1.0, 0.0, 1.0], Some([(0.35, (0.475, 0.5)), (0.35, (0.825, 0.5))])),
+            // The other way round: in front for s < 0.3.
+            ([-1.0, 0.0, 0.3], [0.0, 1.0, 0.0, 1.0], Some([(0.15, (0.225, 0.5)), (0.15, (0.075, 0.5))])),
+            // Along t, on a cell 2 x 4 from (1, 2): in front for t > 5, of 2 to 6.
+            ([0.0, 2.0, -10.0], [1.0, 3.0, 2.0, 6.0], Some([(0.125, (2.0, 5.25)), (0.125, (2.0, 5.75))])),
+            // Wholly in front, wholly behind: not crossed.
+            ([1.0, 0.0, 0.5], [0.0, 1.0, 0.0, 1.0], None),
+            ([1.0, 1.0, -3.0], [0.0, 1.0, 0.0, 1.0], None),
+        ];
+        for (h, [s0, s1, t0, t1], expected) in cases {
+            let got = parts_in_front(&h, s0, s1, t0, t1);
+            match (got, expected) {
+                (None, None) => {}
+                (Some(got), Some(want)) => {
+                    for ((a, (s, t)), (b, (u, v))) in got.iter().zip(&want) {
+                        assert!(close(*a, *b) && close(*s, *u) && close(*t, *v), "{h:?}: {got:?} vs {want:?}");
+                    }
+                }
+                _ => panic!("{h:?}: {got:?} vs {expected:?}"),
+            }
+        }
+    }
+
+    #[test]
     fn a_solve_stops_for_divergence_first_then_convergence_the_shot_limit_and_cancellation() {
         let settings = SolveSettings { threshold: 0.01, max_shots: Some(10), shadow_rays: 0, relaxation: 1.0 };
         let diverged = Some(Stop::Diverged);
