@@ -1248,12 +1248,12 @@ fn receivers_with_pending(
 /// greatest `h`. Each with its share of the cell's area and its centroid (a part of no
 /// area: share 0 at the other's centroid).
 fn parts_in_front(h: &[f64; 3], s0: f64, s1: f64, t0: f64, t1: f64) -> Option<[(f64, (f64, f64)); 2]> {
+    if !crosses(h, s0, s1, t0, t1) {
+        return None;
+    }
     let cell = [(s0, t0), (s1, t0), (s1, t1), (s0, t1)];
     let height = |(s, t): (f64, f64)| h[0] * s + h[1] * t + h[2];
     let top = cell.iter().map(|&p| height(p)).fold(f64::NEG_INFINITY, f64::max);
-    if top <= 0.0 || cell.iter().all(|&p| height(p) > 0.0) {
-        return None;
-    }
     let area = (s1 - s0) * (t1 - t0);
     let (mut front, mut near, mut far) = ([(0.0, 0.0); 8], [(0.0, 0.0); 8], [(0.0, 0.0); 8]);
     let n = clip_polygon(&cell, &|p| height(p), &mut front);
@@ -1266,6 +1266,15 @@ fn parts_in_front(h: &[f64; 3], s0: f64, s1: f64, t0: f64, t1: f64) -> Option<[(
     }
     let (c_near, c_far) = (if a_near > 0.0 { c_near } else { c_far }, if a_far > 0.0 { c_far } else { c_near });
     Some([(a_near / area, c_near), (a_far / area, c_far)])
+}
+
+/// Whether the line `h[0] s + h[1] t + h[2] = 0` crosses the box `[s0, s1] x [t0, t1]`
+/// (some corner in front of it, `h > 0`, and some not).
+#[inline(always)]
+fn crosses(h: &[f64; 3], s0: f64, s1: f64, t0: f64, t1: f64) -> bool {
+    let (a, b) = ((h[0] * s0).min(h[0] * s1), (h[0] * s0).max(h[0] * s1));
+    let (c, d) = ((h[1] * t0).min(h[1] * t1), (h[1] * t0).max(h[1] * t1));
+    b + d + h[2] > 0.0 && a + c + h[2] <= 0.0
 }
 
 /// `poly`'s part where `f > 0` (convex in, convex out), into `out`; its vertex count.
@@ -1928,7 +1937,7 @@ impl ShotContext<'_> {
                 let (s0, s1) = (ss[0] - half_cell.0, ss[(ncol - 1) as usize] + half_cell.0);
                 let (t0, t1) =
                     (sm.receiver_t(tile.row0) - half_cell.1, sm.receiver_t(tile.row0 + tile.nrow - 1) + half_cell.1);
-                parts_in_front(&h, s0, s1, t0, t1).is_some()
+                crosses(&h, s0, s1, t0, t1)
             });
             let smooth = !crossed && !matches!(view, View::Blocked);
             let far = smooth && self.far_tile(sm, &tile, &ss, rec.levels);
@@ -1972,7 +1981,7 @@ impl ShotContext<'_> {
                     // its centroid. (At its centre, a cell half behind a block's face lit
                     // by it took the face's light over all of itself, or none.)
                     let mut halves = [None; LANES];
-                    if let (Some(h), false) = (rec.horizon, sm.vertex_receivers) {
+                    if let (Some(h), true, false) = (rec.horizon, crossed, sm.vertex_receivers) {
                         for (l, half) in halves.iter_mut().enumerate() {
                             if pieces(l).is_none() {
                                 let (s0, s1) = (ss[l] - half_cell.0, ss[l] + half_cell.0);
