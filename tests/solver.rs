@@ -981,6 +981,33 @@ fn coarse_shots_leave_the_floor_under_a_block_dark() {
     assert!(under <= 1e-3 * mean, "an element under a block has radiosity {under}, the floor's mean {mean}");
 }
 
+#[test]
+fn an_emitter_partly_under_a_cover_emits_from_its_free_part_only() {
+    // A unit lamp panel (4 x 4 elements, facing +z) with a black plate lying face down on
+    // it from x = 0 to 0.375, across its second column of elements: a point 0.5 above the
+    // free part's corner (0.375, 0) gets Howell B-3 for the 0.625 x 1 free part, and the
+    // lamp emits 0.625 of its area. (Each element started with the whole emission, and
+    // the half-covered column sent it through its free half: twice its light.)
+    let src = "gn_material lamp radiosity reflect 0 0 0 emission 1 1 1\n\
+               gn_material grey radiosity reflect 0.5 0.5 0.5\n\
+               gn_material black radiosity reflect 0 0 0\n\
+               gn_model lamp recsurface {{0 0 0} {1 0 0} {0 1 0}} elements 4 4 material lamp\n\
+               gn_model plate recsurface {{0 0 0} {0 1 0} {0.375 0 0}} material black\n\
+               gn_model point recsurface {{0.374 -0.001 0.5} {0.374 0.001 0.5} {0.376 -0.001 0.5}} material grey\n\
+               gn_camera c eye 0 0 -5 lookat 0 0 0 shadows 0\n\
+               gn_render c\n";
+    let scene = scene(src);
+    let mesh = Mesh::new(&scene);
+    let mut solver = Solver::new(&scene, &mesh);
+    let emitted = solver.emitted_power();
+    assert!((emitted - 3.0 * 0.625).abs() <= 1e-9, "emitted power {emitted}, not 3 x 0.625");
+    solver.shoot(mesh.surfaces[0].first_patch as usize);
+    let point = mesh.surfaces[2].first_patch as usize;
+    let f = solver.radiosity()[point].x / 0.5;
+    let exact = corner_parallel(0.625, 1.0, 0.5);
+    assert!((f - exact).abs() <= 2e-3 * exact, "{f} vs {exact}");
+}
+
 /// A lit room with a box standing on its floor from x = `x0` to `x1` (z 0.4 to 0.6, 0.25
 /// high, its bottom face down on the floor), the floor `floor` x `floor` elements.
 fn box_on_a_floor(x0: f64, x1: f64, floor: u32) -> Scene {

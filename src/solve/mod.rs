@@ -650,7 +650,6 @@ impl<'m> Solver<'m> {
         let n = mesh.patch_count();
         let reflect: Vec<DVec3> = (0..n).map(|p| material_of(p).reflect).collect();
         let emission: Vec<DVec3> = (0..n).map(|p| material_of(p).emission).collect();
-        let emitted_power = emission.iter().zip(&mesh.patch_area).map(|(e, a)| e.element_sum() * a).sum();
         let mut surfaces: Vec<SurfaceInfo> = mesh
             .surfaces
             .iter()
@@ -683,6 +682,31 @@ impl<'m> Solver<'m> {
             info.straddles = straddles(&mesh.surfaces[r], &info.covers, scene.solve.shadow_rays);
             info.corner_weights = corner_weights(&mesh.surfaces[r], &info.covers);
         }
+        // An emitter that others lie on emits from its free part only: each element starts
+        // at its free share of the emission, each patch at its elements' mean, and only
+        // that counts as emitted (else an element half under a cover, which shoots from
+        // its free part, would send its whole emission through it: twice the light).
+        let mut emitted = emission.clone();
+        for (sm, info) in mesh.surfaces.iter().zip(&surfaces) {
+            if info.covers.is_empty() || info.emission == DVec3::ZERO {
+                continue;
+            }
+            let per_patch = (sm.elements[0] * sm.elements[1]) as usize;
+            for (k, ((i, j), share)) in free_shares(sm, &info.covers).enumerate() {
+                let e = sm.first_element as usize + k;
+                for c in [&mut element_unshot.r, &mut element_unshot.g, &mut element_unshot.b] {
+                    c[e] *= share;
+                }
+                if !sm.vertex_receivers {
+                    let q = sm.receiver(i, j);
+                    for c in [&mut receiver_radiosity.r, &mut receiver_radiosity.g, &mut receiver_radiosity.b] {
+                        c[q] *= share;
+                    }
+                }
+                emitted[sm.first_patch as usize + k / per_patch] -= info.emission * ((1.0 - share) / per_patch as f64);
+            }
+        }
+        let emitted_power = emitted.iter().zip(&mesh.patch_area).map(|(e, a)| e.element_sum() * a).sum();
         let coarse_surfaces = coarse_grid(mesh);
         for (r, info) in surfaces.iter_mut().enumerate() {
             (info.coarse_straddles, info.coarse_weights) =
@@ -705,9 +729,9 @@ impl<'m> Solver<'m> {
             shadow_rays: scene.solve.shadow_rays,
             relaxation: relaxation(scene.solve.relaxation),
             kernel: Kernel::detect(),
-            radiosity: emission.clone(),
-            unshot: emission.clone(),
-            patch_power: emission.iter().zip(&mesh.patch_area).map(|(e, a)| e.abs().element_sum() * a).collect(),
+            radiosity: emitted.clone(),
+            patch_power: emitted.iter().zip(&mesh.patch_area).map(|(e, a)| e.abs().element_sum() * a).collect(),
+            unshot: emitted,
             reflect,
             emission,
             element_unshot,
