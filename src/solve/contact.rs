@@ -340,7 +340,7 @@ pub fn area(poly: &[(f64, f64)]) -> f64 {
 /// A convex polygon of at most `POLY` vertices, on the stack: blocks are cut every shot,
 /// and a shot allocates nothing.
 #[derive(Clone, Copy, Debug, Default)]
-struct Poly {
+pub struct Poly {
     v: [(f64, f64); POLY],
     len: usize,
 }
@@ -356,7 +356,7 @@ impl Poly {
         p
     }
 
-    fn as_slice(&self) -> &[(f64, f64)] {
+    pub fn as_slice(&self) -> &[(f64, f64)] {
         &self.v[..self.len]
     }
 }
@@ -364,7 +364,12 @@ impl Poly {
 /// `poly` cut to the left of the directed line a -> b (Sutherland-Hodgman); a vertex
 /// past `POLY` (not possible for the cuts made here) is dropped.
 fn clip_half(poly: &[(f64, f64)], (a, b): ((f64, f64), (f64, f64))) -> Poly {
-    let side = |p: (f64, f64)| (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0);
+    clip_where(poly, |p| (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0))
+}
+
+/// The part of the convex `poly` where `side >= 0` (`side` affine: a half-plane),
+/// Sutherland-Hodgman; a vertex past `POLY` is dropped.
+pub fn clip_where(poly: &[(f64, f64)], side: impl Fn((f64, f64)) -> f64) -> Poly {
     let mut out = Poly::default();
     let mut push = |p| {
         if out.len < POLY {

@@ -1279,17 +1279,17 @@ fn parts_in_front(h: &[f64; 3], s0: f64, s1: f64, t0: f64, t1: f64) -> Option<[(
     let height = |(s, t): (f64, f64)| h[0] * s + h[1] * t + h[2];
     let top = cell.iter().map(|&p| height(p)).fold(f64::NEG_INFINITY, f64::max);
     let area = (s1 - s0) * (t1 - t0);
-    let (mut front, mut near, mut far) = ([(0.0, 0.0); 8], [(0.0, 0.0); 8], [(0.0, 0.0); 8]);
-    let n = clip_polygon(&cell, &|p| height(p), &mut front);
-    let near_n = clip_polygon(&front[..n], &|p| 0.5 * top - height(p), &mut near);
-    let far_n = clip_polygon(&front[..n], &|p| height(p) - 0.5 * top, &mut far);
-    let (a_near, c_near) = area_centroid(&near[..near_n]);
-    let (a_far, c_far) = area_centroid(&far[..far_n]);
+    let front = contact::clip_where(&cell, height);
+    let near = contact::clip_where(front.as_slice(), |p| 0.5 * top - height(p));
+    let far = contact::clip_where(front.as_slice(), |p| height(p) - 0.5 * top);
+    let (a_near, a_far) = (contact::area(near.as_slice()), contact::area(far.as_slice()));
     if area <= 0.0 || a_near + a_far <= 0.0 {
         return None;
     }
-    let (c_near, c_far) = (if a_near > 0.0 { c_near } else { c_far }, if a_far > 0.0 { c_far } else { c_near });
-    Some([(a_near / area, c_near), (a_far / area, c_far)])
+    let centroid = |part: &contact::Poly, other: &contact::Poly, a: f64| {
+        contact::centroid(if a > 0.0 { part.as_slice() } else { other.as_slice() })
+    };
+    Some([(a_near / area, centroid(&near, &far, a_near)), (a_far / area, centroid(&far, &near, a_far))])
 }
 
 /// Whether the line `h[0] s + h[1] t + h[2] = 0` crosses the box `[s0, s1] x [t0, t1]`
@@ -1299,41 +1299,6 @@ fn crosses(h: &[f64; 3], s0: f64, s1: f64, t0: f64, t1: f64) -> bool {
     let (a, b) = ((h[0] * s0).min(h[0] * s1), (h[0] * s0).max(h[0] * s1));
     let (c, d) = ((h[1] * t0).min(h[1] * t1), (h[1] * t0).max(h[1] * t1));
     b + d + h[2] > 0.0 && a + c + h[2] <= 0.0
-}
-
-/// `poly`'s part where `f > 0` (convex in, convex out), into `out`; its vertex count.
-fn clip_polygon(poly: &[(f64, f64)], f: &dyn Fn((f64, f64)) -> f64, out: &mut [(f64, f64); 8]) -> usize {
-    let mut n = 0;
-    for k in 0..poly.len() {
-        let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
-        let (fa, fb) = (f(a), f(b));
-        if fa > 0.0 && n < out.len() {
-            out[n] = a;
-            n += 1;
-        }
-        if (fa > 0.0) != (fb > 0.0) && n < out.len() {
-            let u = fa / (fa - fb);
-            out[n] = (a.0 + u * (b.0 - a.0), a.1 + u * (b.1 - a.1));
-            n += 1;
-        }
-    }
-    n
-}
-
-/// A polygon's area and centroid (shoelace); area 0 for fewer than three vertices.
-fn area_centroid(poly: &[(f64, f64)]) -> (f64, (f64, f64)) {
-    let (mut twice, mut cs, mut ct) = (0.0, 0.0, 0.0);
-    for k in 0..poly.len() {
-        let ((x0, y0), (x1, y1)) = (poly[k], poly[(k + 1) % poly.len()]);
-        let cross = x0 * y1 - x1 * y0;
-        twice += cross;
-        cs += (x0 + x1) * cross;
-        ct += (y0 + y1) * cross;
-    }
-    if twice.abs() <= 0.0 {
-        return (0.0, (0.0, 0.0));
-    }
-    (0.5 * twice.abs(), (cs / (3.0 * twice), ct / (3.0 * twice)))
 }
 
 /// Which of `parts` equal cuts of `count` elements (part a: `a * count / parts ..
@@ -1575,20 +1540,12 @@ fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &Increments, out: Gathe
     let GatherSlices { radiosity, unshot, power, ur, ug, ub } = out;
     let sm = &mesh.surfaces[s];
     let (first_patch, first_element) = (sm.first_patch as usize, sm.first_element as usize);
-    let run = first_patch..first_patch + sm.patch_count();
     let [m, n] = sm.elements;
     let per_patch = (m * n) as usize;
     let cols = sm.receiver_grid().0 as usize;
-    // Patch (pi, pj) of the surface, stepped along (no division per patch).
-    let (mut pi, mut pj) = (0, 0);
-    for q in run {
-        let local = q - sm.first_patch as usize;
-        if pi == sm.u {
-            (pi, pj) = (0, pj + 1);
-        }
-        let (pi_here, pj_here) = (pi, pj);
-        pi += 1;
-        let (pi, pj) = (pi_here, pj_here);
+    // Patch (pi, pj) of the surface is its patch number pj * U + pi.
+    let patches = (0..sm.v).flat_map(|pj| (0..sm.u).map(move |pi| (pi, pj)));
+    for (local, (pi, pj)) in patches.enumerate() {
         let e0 = sm.patch_first_element(local) - first_element;
         let mut sum = DVec3::ZERO;
         // The patch's unshot power, element by element (overshooting can leave
@@ -1666,10 +1623,9 @@ fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &Increments, out: Gathe
             sum = DVec3::new(sr.total(), sg.total(), sb.total());
         }
         let inc = sum / per_patch as f64;
-        let p = q - first_patch;
-        radiosity[p] += inc;
-        unshot[p] += inc;
-        power[p] = size / per_patch as f64 * mesh.patch_area[q];
+        radiosity[local] += inc;
+        unshot[local] += inc;
+        power[local] = size / per_patch as f64 * mesh.patch_area[first_patch + local];
     }
 }
 
@@ -1902,6 +1858,11 @@ impl ShotContext<'_> {
         let candidates = &rec.candidates[..];
         let mut cache: Option<u32> = None;
         let mut col0 = 0;
+        // Half a receiver's cell, in (s, t).
+        let half_cell = {
+            let (c, r) = sm.element_grid();
+            (0.5 / f64::from(c), 0.5 / f64::from(r))
+        };
         while col0 < cols {
             let ncol = tile_span(cols - col0, LANES as u32);
             let n = ncol as usize;
@@ -1953,10 +1914,6 @@ impl ShotContext<'_> {
             // to nothing along a line, which no quadratic follows.
             let xi = tile_xi(&tile, &ss);
             let (t_lo, t_hi) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow.max(2) - 1));
-            let half_cell = {
-                let (c, r) = sm.element_grid();
-                (0.5 / f64::from(c), 0.5 / f64::from(r))
-            };
             let crossed = rec.horizon.is_some_and(|h| {
                 let (s0, s1) = (ss[0] - half_cell.0, ss[(ncol - 1) as usize] + half_cell.0);
                 let (t0, t1) =
