@@ -1290,3 +1290,86 @@ fn a_patch_shot_whole_sends_its_light_from_where_its_light_is() {
     let off = (whole - alone) / alone;
     assert!(alone > 0.0 && off.abs() < 0.015, "far surface {whole} with the wall's elements, {alone} with its patches");
 }
+
+/// The mean over the unit square face `o + u e1 + v e2` (normal `n`) of the point form
+/// factor to the convex polygon `floor` (normal +y), by the midpoint rule in u and in w
+/// with v = w^2, which smooths the logarithmic rise of the light towards v = 0, where
+/// the face stands on the floor.
+fn face_to_floor(o: DVec3, e1: DVec3, e2: DVec3, n: DVec3, floor: &[DVec3]) -> f64 {
+    let k = 200;
+    let mut sum = 0.0;
+    for a in 0..k {
+        for b in 0..k {
+            let (u, w) = ((a as f64 + 0.5) / k as f64, (b as f64 + 0.5) / k as f64);
+            let p = o + u * e1 + w * w * e2;
+            // A fan of triangles: form factors add over disjoint parts.
+            let f: f64 = (1..floor.len() - 1)
+                .map(|i| point_to_polygon(p, n, &[floor[0], floor[i], floor[i + 1]], DVec3::Y))
+                .sum();
+            sum += 2.0 * w * f;
+        }
+    }
+    sum / (k * k) as f64
+}
+
+#[test]
+fn a_face_of_a_block_gets_the_light_of_the_floor_it_stands_on_in_coarse_shots_too() {
+    // A unit block turned 30 degrees stands on an emitting 8 x 8 floor of 16 x 16
+    // patches of 5 x 5 elements: so many patches of many elements that once the unshot
+    // light is below 2% shots are received at patch quarters, and the patches under the
+    // block's edges, with less free area, shoot last. Its front face must still get the
+    // exact light of the floor in front of its plane. (Taken at the centres of its
+    // quarters, it got 4.2% too little.) To threshold 1e-4: at 1e-3 the patch beside the
+    // middle of its foot, 15% free, may be left unshot (0.06% of the light in all).
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    let at = |x: f64, y: f64, z: f64| {
+        let (x, z) = (x - 0.5, z - 0.5);
+        DVec3::new(x * c + z * s, y, -x * s + z * c)
+    };
+    let v = |p: DVec3| format!("{{{} {} {}}}", p.x, p.y, p.z);
+    let rect = |a: (f64, f64, f64), b: (f64, f64, f64), d: (f64, f64, f64)| {
+        format!("{{{} {} {}}}", v(at(a.0, a.1, a.2)), v(at(b.0, b.1, b.2)), v(at(d.0, d.1, d.2)))
+    };
+    let faces = [
+        ("front", rect((0.0, 0.0, 1.0), (1.0, 0.0, 1.0), (0.0, 1.0, 1.0)), "elements 8 8 material grey"),
+        ("top", rect((0.0, 1.0, 0.0), (0.0, 1.0, 1.0), (1.0, 1.0, 0.0)), "elements 2 2 material black"),
+        ("left", rect((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), "elements 2 2 material black"),
+        ("right", rect((1.0, 0.0, 0.0), (1.0, 1.0, 0.0), (1.0, 0.0, 1.0)), "elements 2 2 material black"),
+        ("back", rect((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)), "elements 2 2 material black"),
+        ("bottom", rect((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)), "elements 2 2 material black"),
+    ];
+    let mut src = "gn_material lamp radiosity reflect 0 0 0 emission 1 1 1\n\
+                   gn_material grey radiosity reflect 0.5 0.5 0.5\n\
+                   gn_material black radiosity reflect 0 0 0\n\
+                   gn_model floor recsurface {{-4 0 -4} {-4 0 4} {4 0 -4}} subdivide 16 16 elements 5 5 material lamp\n"
+        .to_string();
+    for (name, shape, rest) in faces {
+        src += &format!("gn_model {name} recsurface {shape} subdivide 1 1 {rest}\n");
+    }
+    src += "gn_camera c eye 0 0.5 9 lookat 0 0.5 0 shadows 4\ngn_render c threshold 0.0001\n";
+    let scene = scene(&src);
+    let mesh = Mesh::new(&scene);
+    let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+    let front = &mesh.surfaces[1];
+    let patches = front.first_patch as usize..front.first_patch as usize + front.patch_count();
+    let got = patches.map(|p| solution.radiosity[p].x).sum::<f64>() / front.patch_count() as f64 / 0.5;
+
+    // The floor in front of the face's plane, counter-clockwise seen from above.
+    let (o, e1, e2) = (at(0.0, 0.0, 1.0), at(1.0, 0.0, 1.0) - at(0.0, 0.0, 1.0), DVec3::Y);
+    let n = e1.cross(e2).normalize();
+    let square = [(-4.0, -4.0), (-4.0, 4.0), (4.0, 4.0), (4.0, -4.0)].map(|(x, z)| DVec3::new(x, 0.0, z));
+    let mut floor = Vec::new();
+    for (k, &a) in square.iter().enumerate() {
+        let b = square[(k + 1) % 4];
+        let (da, db) = (n.dot(a - o), n.dot(b - o));
+        if da >= 0.0 {
+            floor.push(a);
+        }
+        if (da >= 0.0) != (db >= 0.0) {
+            floor.push(a + (b - a) * (da / (da - db)));
+        }
+    }
+    let exact = face_to_floor(o, e1, e2, n, &floor);
+    assert!((exact - 0.422250).abs() < 1e-5, "quadrature: {exact}");
+    assert!((got - exact).abs() <= 0.002 * exact, "{got} vs {exact}");
+}

@@ -74,6 +74,7 @@ mod test_rng {
 }
 
 use std::cell::RefCell;
+use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -265,15 +266,28 @@ const COARSE_BELOW: f64 = 0.02;
 const COARSE_SPLIT: u32 = 5;
 const COARSE_ELEMENTS: usize = 8;
 const COARSE_PATCHES: usize = 100;
+/// In a coarse shot, a surface's patches less than this many of their quarters' sizes
+/// from the shooter take it on their elements, if they are at least `COARSE_NEAR_SHARE`
+/// of the surface: next to the shooter a quarter's light varies steeply across it, and
+/// its centre stood for it badly. (The patches of a floor that a block stands on shoot
+/// late, having less free area or light: a face of the block on a floor of 16 x 16
+/// patches of 5 x 5 elements got 4% too little of the floor's light.) A smaller share
+/// moves its surface's mean little, and costs as much: on every surface next to the
+/// shooter, a patch of elements instead of a few quarters.
+const COARSE_NEAR: f64 = 1.0;
+const COARSE_NEAR_SHARE: f64 = 0.25;
 
 /// A band of up to `BAND_ROWS` receiver rows of one surface: receivers
-/// `start .. start + rows * cols`, contiguous in receiver order.
+/// `start .. start + rows * cols`, contiguous in receiver order; those of its columns
+/// `col0 .. col1` get the shot (all but in part of a coarse shot: `Pass::run`).
 #[derive(Clone, Copy, Debug)]
 struct Band {
     surface: u32,
     row0: u32,
     rows: u32,
     start: usize,
+    col0: u32,
+    col1: u32,
 }
 
 /// What one surface needs for the solve, fixed at the start.
@@ -670,7 +684,7 @@ impl<'m> Solver<'m> {
             while row0 < rows {
                 let band_rows = tile_span(rows - row0, BAND_ROWS);
                 let start = sm.first_receiver as usize + row0 as usize * cols as usize;
-                bands.push(Band { surface: s as u32, row0, rows: band_rows, start });
+                bands.push(Band { surface: s as u32, row0, rows: band_rows, start, col0: 0, col1: cols });
                 row0 += band_rows;
             }
             bounds = bounds.union(info.bounds);
@@ -720,7 +734,7 @@ impl<'m> Solver<'m> {
             while row0 < rows {
                 let band_rows = tile_span(rows - row0, BAND_ROWS);
                 let start = sm.first_receiver as usize + row0 as usize * cols as usize;
-                coarse_bands.push(Band { surface: s as u32, row0, rows: band_rows, start });
+                coarse_bands.push(Band { surface: s as u32, row0, rows: band_rows, start, col0: 0, col1: cols });
                 row0 += band_rows;
             }
         }
@@ -879,37 +893,43 @@ impl<'m> Solver<'m> {
         let coarse = mesh.patch_count() >= COARSE_PATCHES
             && mesh.element_count() >= COARSE_ELEMENTS * mesh.patch_count()
             && self.unshot_fraction() < COARSE_BELOW;
-        let ctx = ShotContext {
+        let fine = ShotContext {
             mesh,
-            receivers: if coarse { &self.coarse_surfaces } else { &mesh.surfaces },
+            receivers: &mesh.surfaces,
             surfaces: &self.surfaces,
             shooter: &self.shooter,
             rays,
             kernel: self.kernel,
-            coarse,
+            coarse: false,
         };
-        let (c, d, bands) = if coarse {
-            (&mut self.pending, &mut self.coarse_delta, &self.coarse_bands)
-        } else {
-            (&mut self.receiver_radiosity, &mut self.delta, &self.bands)
-        };
-        let slices = BandSlices { r: &mut c.r, g: &mut c.g, b: &mut c.b, dr: &mut d.r, dg: &mut d.g, db: &mut d.b };
-        let gather = GatherContext {
-            mesh,
-            coarse: coarse.then_some(&self.coarse_surfaces[..]),
-            surfaces: &self.surfaces,
-            kernel: self.kernel,
+        let shot = Shot {
+            prep,
+            gather: GatherContext {
+                mesh,
+                coarse: coarse.then_some(&self.coarse_surfaces[..]),
+                surfaces: &self.surfaces,
+                kernel: self.kernel,
+            },
+            fine: Pass { ctx: fine, bands: &self.bands },
+            coarse: coarse.then(|| Pass {
+                ctx: ShotContext { receivers: &self.coarse_surfaces, coarse: true, ..fine },
+                bands: &self.coarse_bands,
+            }),
         };
         let u = &mut self.element_unshot;
-        let patches = GatherSlices {
-            radiosity: &mut self.radiosity,
-            unshot: &mut self.unshot,
-            power: &mut self.patch_power,
-            ur: &mut u.r,
-            ug: &mut u.g,
-            ub: &mut u.b,
+        let out = ShotSlices {
+            fine: PassSlices::of(&mut self.receiver_radiosity, &mut self.delta),
+            coarse: coarse.then(|| PassSlices::of(&mut self.pending, &mut self.coarse_delta)),
+            patches: GatherSlices {
+                radiosity: &mut self.radiosity,
+                unshot: &mut self.unshot,
+                power: &mut self.patch_power,
+                ur: &mut u.r,
+                ug: &mut u.g,
+                ub: &mut u.b,
+            },
         };
-        run_surfaces(&prep, &ctx, &gather, &mut self.receiving, 0, bands, slices, 0, patches);
+        run_surfaces(&shot, &mut self.receiving, 0, out);
         let updates: u64 = mesh
             .surfaces
             .iter()
@@ -1378,47 +1398,216 @@ impl<'a> BandSlices<'a> {
     }
 }
 
-/// The three steps of a shot for the receiving surfaces `first..` (`receiving`; `bands`
-/// are theirs, `out` their receivers from `base` on, `patches` their patches and
-/// elements), split in halves over the pool: each surface is prepared (step 1), then
-/// its bands run (step 2), then its elements and patches gather (step 3).
-#[allow(clippy::too_many_arguments)]
-fn run_surfaces(
-    prep: &ReceivingContext,
-    ctx: &ShotContext,
-    gather: &GatherContext,
-    receiving: &mut [Receiving],
-    first: usize,
-    bands: &[Band],
-    out: BandSlices,
+/// One way a shot's light is received: onto the mesh's receivers, or (coarse shots)
+/// onto the patches' quarters.
+struct Pass<'a> {
+    ctx: ShotContext<'a>,
+    /// Every surface's bands over these receivers, in surface order.
+    bands: &'a [Band],
+}
+
+impl Pass<'_> {
+    /// Surface `s`'s bands.
+    fn bands_of(&self, s: usize) -> &[Band] {
+        let from = self.bands.partition_point(|b| (b.surface as usize) < s);
+        let to = self.bands.partition_point(|b| (b.surface as usize) <= s);
+        &self.bands[from..to]
+    }
+
+    /// The patches of surface `s` near the shooter for the size of its cells here
+    /// (`COARSE_NEAR`), as their columns and rows (over-estimated: from the first to
+    /// the last column, and row, such a patch can be in).
+    fn near_patches(&self, s: usize) -> Option<Rect> {
+        let grid = &self.ctx.receivers[s];
+        let shape = &grid.shape;
+        let (cols, rows) = grid.element_grid();
+        let reach =
+            COARSE_NEAR * (shape.edge_s.length() / f64::from(cols)).max(shape.edge_t.length() / f64::from(rows));
+        let shooter = &self.ctx.shooter.bounds;
+        if box_distance(&self.ctx.surfaces[s].bounds, shooter) >= reach {
+            return None;
+        }
+        // The strips of patches along each side within reach.
+        let strips = |count: u32, strip: &dyn Fn(f64, f64) -> [DVec3; 4]| {
+            let n = f64::from(count);
+            let near = |k: &u32| {
+                box_distance(&Aabb::from_points(&strip(f64::from(*k) / n, f64::from(*k + 1) / n)), shooter) < reach
+            };
+            Some((0..count).find(near)?..(0..count).rev().find(near)? + 1)
+        };
+        let columns = strips(grid.u, &|s0, s1| {
+            [shape.point(s0, 0.0), shape.point(s1, 0.0), shape.point(s0, 1.0), shape.point(s1, 1.0)]
+        })?;
+        let rows = strips(grid.v, &|t0, t1| {
+            [shape.point(0.0, t0), shape.point(1.0, t0), shape.point(0.0, t1), shape.point(1.0, t1)]
+        })?;
+        Some(Rect { columns, rows })
+    }
+
+    /// Surface `s`'s receivers in `parts` (of its receiver grid here), band by band
+    /// (`rec`: its step 1).
+    fn run(&self, s: usize, rec: &Receiving, out: &mut PassSlices, parts: &[Rect]) {
+        let cols = self.ctx.receivers[s].receiver_grid().0 as usize;
+        run_bands(self.bands_of(s), out.out.reborrow(), out.base, &|band, mut out, scratch| {
+            for part in parts {
+                let (lo, hi) = (part.rows.start.max(band.row0), part.rows.end.min(band.row0 + band.rows));
+                let (col0, col1) = (part.columns.start.max(band.col0), part.columns.end.min(band.col1));
+                if lo >= hi || col0 >= col1 {
+                    continue;
+                }
+                let skip = (lo - band.row0) as usize * cols;
+                let (_, rest) = out.reborrow().split_at(skip);
+                let (part, _) = rest.split_at((hi - lo) as usize * cols);
+                let part_band = Band { row0: lo, rows: hi - lo, start: band.start + skip, col0, col1, ..*band };
+                self.ctx.band(rec, &part_band, part, scratch);
+            }
+        });
+    }
+}
+
+/// Columns and rows of a grid.
+#[derive(Clone, Debug, PartialEq)]
+struct Rect {
+    columns: Range<u32>,
+    rows: Range<u32>,
+}
+
+impl Rect {
+    fn contains(&self, i: u32, j: u32) -> bool {
+        self.columns.contains(&i) && self.rows.contains(&j)
+    }
+
+    /// Its cells' part of a grid of `[m, n]` cells to each of them.
+    fn scaled(&self, [m, n]: [u32; 2]) -> Rect {
+        Rect { columns: self.columns.start * m..self.columns.end * m, rows: self.rows.start * n..self.rows.end * n }
+    }
+
+    /// Its share of a `cols` x `rows` grid.
+    fn share(&self, cols: u32, rows: u32) -> f64 {
+        (self.columns.len() * self.rows.len()) as f64 / (f64::from(cols) * f64::from(rows))
+    }
+
+    /// A `cols` x `rows` grid less this rectangle, as up to four rectangles.
+    fn complement(&self, cols: u32, rows: u32) -> [Rect; 4] {
+        let (c, r) = (&self.columns, &self.rows);
+        [
+            Rect { columns: 0..cols, rows: 0..r.start },
+            Rect { columns: 0..cols, rows: r.end..rows },
+            Rect { columns: 0..c.start, rows: r.clone() },
+            Rect { columns: c.end..cols, rows: r.clone() },
+        ]
+    }
+}
+
+/// What a shot reads: step 1's and step 3's contexts and the passes its surfaces
+/// receive by: the fine one, and in coarse shots the coarse one, for every patch not
+/// near the shooter (`Pass::near_patches`).
+struct Shot<'a> {
+    prep: ReceivingContext<'a>,
+    gather: GatherContext<'a>,
+    fine: Pass<'a>,
+    coarse: Option<Pass<'a>>,
+}
+
+/// A pass's receivers of a run of surfaces, from receiver `base` on.
+struct PassSlices<'a> {
+    out: BandSlices<'a>,
     base: usize,
-    patches: GatherSlices,
-) {
+}
+
+impl<'a> PassSlices<'a> {
+    /// Every receiver of a pass: radiosity `c`, this shot's increments `d`.
+    fn of(c: &'a mut Channels, d: &'a mut Channels) -> PassSlices<'a> {
+        let out = BandSlices { r: &mut c.r, g: &mut c.g, b: &mut c.b, dr: &mut d.r, dg: &mut d.g, db: &mut d.b };
+        PassSlices { out, base: 0 }
+    }
+
+    /// The receivers of the surfaces before `surface` (by `bands`, the pass's), and the
+    /// rest.
+    fn split_at(self, bands: &[Band], surface: usize) -> (PassSlices<'a>, PassSlices<'a>) {
+        let k = bands.partition_point(|b| (b.surface as usize) < surface);
+        // (A band past this run starts past its end.)
+        let split = bands.get(k).map_or(self.out.len(), |b| (b.start - self.base).min(self.out.len()));
+        let (a, b) = self.out.split_at(split);
+        (PassSlices { out: a, base: self.base }, PassSlices { out: b, base: self.base + split })
+    }
+
+    fn increments(&self) -> Increments<'_> {
+        Increments { r: self.out.dr, g: self.out.dg, b: self.out.db, base: self.base }
+    }
+}
+
+/// What a shot writes for a run of surfaces: each pass's receivers, and the surfaces'
+/// patches and elements.
+struct ShotSlices<'a> {
+    fine: PassSlices<'a>,
+    coarse: Option<PassSlices<'a>>,
+    patches: GatherSlices<'a>,
+}
+
+/// The three steps of a shot for the receiving surfaces `first..` (`receiving`, `out`
+/// theirs), split in halves over the pool: each surface is prepared (step 1), then its
+/// bands run (step 2), then its elements and patches gather (step 3).
+fn run_surfaces(shot: &Shot, receiving: &mut [Receiving], first: usize, out: ShotSlices) {
     if receiving.len() > 1 {
         let mid = receiving.len() / 2;
-        let band_mid = bands.partition_point(|b| (b.surface as usize) < first + mid);
-        let split = bands.get(band_mid).map_or(out.len(), |b| b.start - base);
-        let (sm0, sm1) = (&prep.mesh.surfaces[first], &prep.mesh.surfaces[first + mid]);
-        let (pa, pb) = patches
+        let surfaces = &shot.prep.mesh.surfaces;
+        let (sm0, sm1) = (&surfaces[first], &surfaces[first + mid]);
+        let (pa, pb) = out
+            .patches
             .split_at((sm1.first_patch - sm0.first_patch) as usize, (sm1.first_element - sm0.first_element) as usize);
+        let (fa, fb) = out.fine.split_at(shot.fine.bands, first + mid);
+        let (ca, cb) = match (out.coarse, &shot.coarse) {
+            (Some(c), Some(pass)) => {
+                let (a, b) = c.split_at(pass.bands, first + mid);
+                (Some(a), Some(b))
+            }
+            _ => (None, None),
+        };
         let (ra, rb) = receiving.split_at_mut(mid);
-        let (oa, ob) = out.split_at(split);
-        let (ba, bb) = bands.split_at(band_mid);
         rayon::join(
-            || run_surfaces(prep, ctx, gather, ra, first, ba, oa, base, pa),
-            || run_surfaces(prep, ctx, gather, rb, first + mid, bb, ob, base + split, pb),
+            || run_surfaces(shot, ra, first, ShotSlices { fine: fa, coarse: ca, patches: pa }),
+            || run_surfaces(shot, rb, first + mid, ShotSlices { fine: fb, coarse: cb, patches: pb }),
         );
         return;
     }
-    if let Some(rec) = receiving.first_mut() {
-        prep.prepare(first, &ctx.surfaces[first], rec);
-        let rec = &*rec;
-        let mut out = out;
-        run_bands(bands, out.reborrow(), base, &|band, out, scratch| ctx.band(rec, band, out, scratch));
-        if rec.active {
-            let d = Increments { r: out.dr, g: out.dg, b: out.db, base };
-            gather_surface(gather, first, &d, patches);
+    let Some(rec) = receiving.first_mut() else { return };
+    shot.prep.prepare(first, &shot.fine.ctx.surfaces[first], rec);
+    let rec = &*rec;
+    let sm = &shot.prep.mesh.surfaces[first];
+    let ShotSlices { mut fine, coarse, patches } = out;
+    // In a coarse shot, the patches near the shooter take it on their elements, the
+    // rest on their quarters. (All on elements with vertex receivers: a row of vertices
+    // between the two would take both.)
+    let everything = Rect { columns: 0..sm.u, rows: 0..sm.v };
+    let (near, mut coarse) = match (&shot.coarse, coarse) {
+        (Some(pass), Some(slices)) => {
+            let near = pass.near_patches(first).filter(|r| r.share(sm.u, sm.v) >= COARSE_NEAR_SHARE);
+            let near = near.map(|near| if sm.vertex_receivers { everything.clone() } else { near });
+            (near, Some((pass, slices)))
         }
+        _ => (Some(everything.clone()), None),
+    };
+    let whole = |(cols, rows): (u32, u32)| Rect { columns: 0..cols, rows: 0..rows };
+    if let Some(near) = &near {
+        let part = if *near == everything { whole(sm.receiver_grid()) } else { near.scaled(sm.elements) };
+        shot.fine.run(first, rec, &mut fine, &[part]);
+    }
+    if let Some((pass, slices)) = &mut coarse {
+        let grid = &pass.ctx.receivers[first];
+        let (cols, rows) = grid.receiver_grid();
+        match &near {
+            Some(near) => pass.run(first, rec, slices, &near.scaled(grid.elements).complement(cols, rows)),
+            None => pass.run(first, rec, slices, &[whole((cols, rows))]),
+        }
+    }
+    if rec.active {
+        let d = SurfaceIncrements {
+            fine: fine.increments(),
+            coarse: coarse.as_ref().map(|(_, slices)| slices.increments()),
+            fine_patches: near,
+        };
+        gather_surface(&shot.gather, first, &d, patches);
     }
 }
 
@@ -1453,10 +1642,12 @@ where
 }
 
 /// What a shot's gathering (step 3) reads.
+#[derive(Clone, Copy)]
 struct GatherContext<'a> {
     mesh: &'a Mesh,
-    /// A coarse shot: the increments are per coarse receiver of these surfaces, and
-    /// their elements take their shares of them (`SurfaceInfo::coarse_weights`).
+    /// A coarse shot: these surfaces' coarse grids, whose increments the elements of
+    /// the patches not received on elements take their shares of
+    /// (`SurfaceInfo::coarse_weights`).
     coarse: Option<&'a [SurfaceMesh]>,
     surfaces: &'a [SurfaceInfo],
     /// The instruction set the element loops are compiled for.
@@ -1508,9 +1699,17 @@ impl Increments<'_> {
     }
 }
 
+/// One receiving surface's increments from a shot: on its receivers, and in a coarse
+/// shot on its quarters, for its patches outside `fine_patches`.
+struct SurfaceIncrements<'a> {
+    fine: Increments<'a>,
+    coarse: Option<Increments<'a>>,
+    fine_patches: Option<Rect>,
+}
+
 /// Adds a shot's increments `d` to surface `s`'s elements and patches (`out`: its
 /// own), and sets its patches' unshot power.
-fn gather_surface(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlices) {
+fn gather_surface(ctx: &GatherContext, s: usize, d: &SurfaceIncrements, out: GatherSlices) {
     match ctx.kernel {
         // SAFETY: `Kernel::detect` chose these variants only where the CPU has the
         // features.
@@ -1524,19 +1723,20 @@ fn gather_surface(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlic
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-fn gather_surface_avx512(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlices) {
+fn gather_surface_avx512(ctx: &GatherContext, s: usize, d: &SurfaceIncrements, out: GatherSlices) {
     gather_surface_impl(ctx, s, d, out);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn gather_surface_avx2(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlices) {
+fn gather_surface_avx2(ctx: &GatherContext, s: usize, d: &SurfaceIncrements, out: GatherSlices) {
     gather_surface_impl(ctx, s, d, out);
 }
 
 #[inline(always)]
-fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &Increments, out: GatherSlices) {
+fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &SurfaceIncrements, out: GatherSlices) {
     let mesh = ctx.mesh;
+    let fine = &d.fine;
     let GatherSlices { radiosity, unshot, power, ur, ug, ub } = out;
     let sm = &mesh.surfaces[s];
     let (first_patch, first_element) = (sm.first_patch as usize, sm.first_element as usize);
@@ -1551,15 +1751,20 @@ fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &Increments, out: Gathe
         // The patch's unshot power, element by element (overshooting can leave
         // elements of both signs, which a patch mean would hide).
         let size;
-        if let Some(coarse) = ctx.coarse {
+        let on_quarters = match (ctx.coarse, &d.coarse) {
+            (Some(grids), Some(inc)) if !d.fine_patches.as_ref().is_some_and(|r| r.contains(pi, pj)) => {
+                Some((&grids[s], inc))
+            }
+            _ => None,
+        };
+        if let Some((csm, dq)) = on_quarters {
             // Each quarter's elements: its coarse receiver's increment (the
             // quarters of `coarse_receiver`).
-            let csm = &coarse[s];
             let [cm, cn] = csm.elements;
             let mut sizes = Lanes::default();
             for b in 0..cn {
                 for a in 0..cm {
-                    let inc = d.get(csm.receiver(pi * cm + a, pj * cn + b));
+                    let inc = dq.get(csm.receiver(pi * cm + a, pj * cn + b));
                     let (i0, i1) = ((a * m).div_ceil(cm), ((a + 1) * m).div_ceil(cm));
                     for j in (b * n).div_ceil(cn)..((b + 1) * n).div_ceil(cn) {
                         let e = e0 + (j * m) as usize;
@@ -1585,7 +1790,7 @@ fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &Increments, out: Gathe
         } else if sm.vertex_receivers {
             // Each element: the mean of its four vertices (where covers lie on the
             // surface, `SurfaceInfo::corner_weights`).
-            let base = sm.receiver(pi * m, pj * n) - d.base;
+            let base = sm.receiver(pi * m, pj * n) - fine.base;
             let corners = &ctx.surfaces[s].corner_weights;
             let mut sizes = Lanes::default();
             for j in 0..n as usize {
@@ -1596,7 +1801,7 @@ fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &Increments, out: Gathe
                     let w = corners.get(e).unwrap_or(&[0.25; 4]);
                     let ks = [k, k + 1, k + cols, k + cols + 1];
                     let at = |c: &[f64]| ks.iter().zip(w).map(|(&k, w)| w * c[k]).sum::<f64>();
-                    let inc = DVec3::new(at(d.r), at(d.g), at(d.b));
+                    let inc = DVec3::new(at(fine.r), at(fine.g), at(fine.b));
                     ur[e] += inc.x;
                     ug[e] += inc.y;
                     ub[e] += inc.z;
@@ -1609,13 +1814,13 @@ fn gather_surface_impl(ctx: &GatherContext, s: usize, d: &Increments, out: Gathe
             // Each element is its centre's receiver: row by row, slices that
             // line up (so the loop vectorises).
             // (Sums in lanes: one running sum would chain every addition.)
-            let base = sm.receiver(pi * m, pj * n) - d.base;
+            let base = sm.receiver(pi * m, pj * n) - fine.base;
             let m = m as usize;
             let (mut sizes, mut sr, mut sg, mut sb) =
                 (Lanes::default(), Lanes::default(), Lanes::default(), Lanes::default());
             for j in 0..n as usize {
                 let (k, e) = (base + j * cols, e0 + j * m);
-                let (dr, dg, db) = (&d.r[k..k + m], &d.g[k..k + m], &d.b[k..k + m]);
+                let (dr, dg, db) = (&fine.r[k..k + m], &fine.g[k..k + m], &fine.b[k..k + m]);
                 let (er, eg, eb) = (&mut ur[e..e + m], &mut ug[e..e + m], &mut ub[e..e + m]);
                 add_row([er, eg, eb], [dr, dg, db], &mut sizes, [&mut sr, &mut sg, &mut sb]);
             }
@@ -1814,6 +2019,7 @@ impl ReceivingContext<'_> {
 }
 
 /// What step 2 of a shot reads.
+#[derive(Clone, Copy)]
 struct ShotContext<'a> {
     mesh: &'a Mesh,
     /// The receiving surfaces' grids: the mesh's, or (coarse shots) their patch grids.
@@ -1857,14 +2063,14 @@ impl ShotContext<'_> {
         let shadows = &rec.shadows[..];
         let candidates = &rec.candidates[..];
         let mut cache: Option<u32> = None;
-        let mut col0 = 0;
+        let mut col0 = band.col0;
         // Half a receiver's cell, in (s, t).
         let half_cell = {
             let (c, r) = sm.element_grid();
             (0.5 / f64::from(c), 0.5 / f64::from(r))
         };
-        while col0 < cols {
-            let ncol = tile_span(cols - col0, LANES as u32);
+        while col0 < band.col1 {
+            let ncol = tile_span(band.col1 - col0, LANES as u32);
             let n = ncol as usize;
             let tile = Tile { col0, row0: band.row0, ncol, nrow: band.rows };
             let mut buffer = [0u16; MAX_TILE_SHADOWS];
@@ -2767,6 +2973,29 @@ mod tests {
         config.settings.max_shots = Some(1_000_000);
         let solution = solver.run(&config, &mut (), &Cancel::new());
         assert_eq!((solution.stats.stop, solution.stats.shots), (Stop::Diverged, 0));
+    }
+
+    #[test]
+    fn a_rectangle_and_its_complement_cover_the_grid_once() {
+        // A coarse shot receives the near patches on elements and the rest on quarters:
+        // every cell exactly once, wherever the rectangle lies.
+        let (cols, rows) = (5, 4);
+        for rect in [
+            Rect { columns: 1..3, rows: 1..2 },
+            Rect { columns: 0..5, rows: 0..4 },
+            Rect { columns: 0..1, rows: 3..4 },
+            Rect { columns: 4..5, rows: 0..4 },
+            Rect { columns: 2..3, rows: 0..1 },
+        ] {
+            let parts = rect.complement(cols, rows);
+            for (i, j) in (0..rows).flat_map(|j| (0..cols).map(move |i| (i, j))) {
+                let times = parts.iter().chain([&rect]).filter(|r| r.contains(i, j)).count();
+                assert_eq!(times, 1, "{rect:?}: cell ({i}, {j})");
+            }
+            let share = rect.share(cols, rows);
+            assert_eq!(share, (rect.columns.len() * rect.rows.len()) as f64 / 20.0);
+        }
+        assert_eq!(Rect { columns: 1..2, rows: 0..3 }.scaled([4, 2]), Rect { columns: 4..8, rows: 0..6 });
     }
 
     #[test]
