@@ -269,12 +269,13 @@ const COARSE_PATCHES: usize = 100;
 /// In a coarse shot, a surface's patches less than this many of their quarters' sizes
 /// from the shooter take it on their elements, if they are at least `COARSE_NEAR_SHARE`
 /// of the surface: next to the shooter a quarter's light varies steeply across it, and
-/// its centre stood for it badly. (The patches of a floor that a block stands on shoot
+/// its centre stood for it badly. (At 1, the 2k room's solve took 15% more
+/// instructions, at 0.5 7%, moving no surface by more than 0.2% more.) (The patches of a floor that a block stands on shoot
 /// late, having less free area or light: a face of the block on a floor of 16 x 16
 /// patches of 5 x 5 elements got 4% too little of the floor's light.) A smaller share
 /// moves its surface's mean little, and costs as much: on every surface next to the
 /// shooter, a patch of elements instead of a few quarters.
-const COARSE_NEAR: f64 = 1.0;
+const COARSE_NEAR: f64 = 0.5;
 const COARSE_NEAR_SHARE: f64 = 0.25;
 
 /// A band of up to `BAND_ROWS` receiver rows of one surface: receivers
