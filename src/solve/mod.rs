@@ -31,7 +31,8 @@
 //! - Coarse shots: once the unshot power is below `COARSE_BELOW` of the emitted power, in
 //!   scenes of many patches holding several elements each, shots are received at the
 //!   centres of each patch's quarters only, each standing for the elements of its
-//!   quarter.
+//!   quarter; but the patches next to the shooter, whose light varies too steeply
+//!   across a quarter, on their elements (`COARSE_NEAR`).
 //!
 //! The solve stops when the unshot power is at most `threshold` x the emitted power,
 //! after `max_shots`, or when cancelled.
