@@ -939,8 +939,9 @@ fn coarse_shots_leave_the_floor_under_a_block_dark() {
     // under a block left the free elements of its quarter dark, and one beside a block
     // lit the elements under it: in the benchmark's open room, floor elements beside the
     // tall block moved by up to 12% when another surface's patches changed (and so when
-    // coarse shots began), and by 0.1% without coarse shots. A surface that others lie on
-    // now receives coarse shots at its elements, as fine ones. The elements wholly under
+    // coarse shots began), and by 0.1% without coarse shots. On a surface that others lie
+    // on, a quarter a cover's edge crosses now takes its light piece by piece of its free
+    // part, and its elements share it by their free shares. The elements wholly under
     // a block must stay dark (each sees every shooter through the block): in this closed
     // room they reached 0.42% of the floor's mean radiosity; now 0.
     let scene = closed_gems_room(true);
@@ -1312,17 +1313,16 @@ fn face_to_floor(o: DVec3, e1: DVec3, e2: DVec3, n: DVec3, floor: &[DVec3]) -> f
     sum / (k * k) as f64
 }
 
-#[test]
-fn a_face_of_a_block_gets_the_light_of_the_floor_it_stands_on_in_coarse_shots_too() {
-    // A unit block turned 30 degrees stands on an emitting 8 x 8 floor of 16 x 16
-    // patches of 5 x 5 elements: so many patches of many elements that once the unshot
-    // light is below 2% shots are received at patch quarters, and the patches under the
-    // block's edges, with less free area, shoot last. Its front face must still get the
-    // exact light of the floor in front of its plane. (Taken at the centres of its
-    // quarters, it got 4.2% too little.) To threshold 1e-4: at 1e-3 the patch beside the
-    // middle of its foot, 15% free, may be left unshot (0.06% of the light in all).
+/// A unit block turned 30 degrees about its vertical axis, standing on an emitting
+/// 8 x 8 floor of 16 x 16 patches of 5 x 5 elements, its front face (`front`: its
+/// `subdivide ... elements ...`) reflecting half, the rest black; solved to `threshold`.
+/// So many patches of many elements that once the unshot light is below 2% shots are
+/// received at patch quarters, and the floor's patches under the block's edges, with
+/// less free area, shoot last. With `at`, which maps the block's own coordinates into
+/// the scene's.
+fn block_on_floor(front: &str, threshold: f64) -> (String, impl Fn(f64, f64, f64) -> DVec3) {
     let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
-    let at = |x: f64, y: f64, z: f64| {
+    let at = move |x: f64, y: f64, z: f64| {
         let (x, z) = (x - 0.5, z - 0.5);
         DVec3::new(x * c + z * s, y, -x * s + z * c)
     };
@@ -1330,13 +1330,14 @@ fn a_face_of_a_block_gets_the_light_of_the_floor_it_stands_on_in_coarse_shots_to
     let rect = |a: (f64, f64, f64), b: (f64, f64, f64), d: (f64, f64, f64)| {
         format!("{{{} {} {}}}", v(at(a.0, a.1, a.2)), v(at(b.0, b.1, b.2)), v(at(d.0, d.1, d.2)))
     };
+    let black = "subdivide 1 1 elements 2 2 material black";
     let faces = [
-        ("front", rect((0.0, 0.0, 1.0), (1.0, 0.0, 1.0), (0.0, 1.0, 1.0)), "elements 8 8 material grey"),
-        ("top", rect((0.0, 1.0, 0.0), (0.0, 1.0, 1.0), (1.0, 1.0, 0.0)), "elements 2 2 material black"),
-        ("left", rect((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), "elements 2 2 material black"),
-        ("right", rect((1.0, 0.0, 0.0), (1.0, 1.0, 0.0), (1.0, 0.0, 1.0)), "elements 2 2 material black"),
-        ("back", rect((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)), "elements 2 2 material black"),
-        ("bottom", rect((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)), "elements 2 2 material black"),
+        ("front", rect((0.0, 0.0, 1.0), (1.0, 0.0, 1.0), (0.0, 1.0, 1.0)), &*format!("{front} material grey")),
+        ("top", rect((0.0, 1.0, 0.0), (0.0, 1.0, 1.0), (1.0, 1.0, 0.0)), black),
+        ("left", rect((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), black),
+        ("right", rect((1.0, 0.0, 0.0), (1.0, 1.0, 0.0), (1.0, 0.0, 1.0)), black),
+        ("back", rect((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)), black),
+        ("bottom", rect((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)), black),
     ];
     let mut src = "gn_material lamp radiosity reflect 0 0 0 emission 1 1 1\n\
                    gn_material grey radiosity reflect 0.5 0.5 0.5\n\
@@ -1344,11 +1345,27 @@ fn a_face_of_a_block_gets_the_light_of_the_floor_it_stands_on_in_coarse_shots_to
                    gn_model floor recsurface {{-4 0 -4} {-4 0 4} {4 0 -4}} subdivide 16 16 elements 5 5 material lamp\n"
         .to_string();
     for (name, shape, rest) in faces {
-        src += &format!("gn_model {name} recsurface {shape} subdivide 1 1 {rest}\n");
+        src += &format!("gn_model {name} recsurface {shape} {rest}\n");
     }
-    src += "gn_camera c eye 0 0.5 9 lookat 0 0.5 0 shadows 4\ngn_render c threshold 0.0001\n";
+    src += &format!("gn_camera c eye 0 0.5 9 lookat 0 0.5 0 shadows 4\ngn_render c threshold {threshold}\n");
+    (src, at)
+}
+
+/// The scene has coarse shots: at least 100 patches, 8 elements a patch on average.
+fn has_coarse_shots(mesh: &Mesh) -> bool {
+    mesh.patch_count() >= 100 && mesh.element_count() >= 8 * mesh.patch_count()
+}
+
+#[test]
+fn a_face_of_a_block_gets_the_light_of_the_floor_it_stands_on_in_coarse_shots_too() {
+    // `block_on_floor`'s front face must get the exact light of the floor in front of
+    // its plane. (Taken at the centres of its quarters, it got 4.2% too little.) To
+    // threshold 1e-4: at 1e-3 the patch beside the middle of its foot, 15% free, may be
+    // left unshot (0.06% of the light in all).
+    let (src, at) = block_on_floor("subdivide 1 1 elements 8 8", 1e-4);
     let scene = scene(&src);
     let mesh = Mesh::new(&scene);
+    assert!(has_coarse_shots(&mesh));
     let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
     let front = &mesh.surfaces[1];
     let patches = front.first_patch as usize..front.first_patch as usize + front.patch_count();
@@ -1372,4 +1389,37 @@ fn a_face_of_a_block_gets_the_light_of_the_floor_it_stands_on_in_coarse_shots_to
     let exact = face_to_floor(o, e1, e2, n, &floor);
     assert!((exact - 0.422250).abs() < 1e-5, "quadrature: {exact}");
     assert!((got - exact).abs() <= 0.002 * exact, "{got} vs {exact}");
+}
+
+#[test]
+fn coarse_shots_received_partly_on_elements_keep_every_patch_the_mean_of_its_elements() {
+    // `block_on_floor` with the front face as 2 x 2 patches of 6 x 6 elements: a coarse
+    // shot from the floor beside its foot takes one or two of its patches (a quarter or
+    // half of it) on their elements and the rest on their patches' quarters. Each patch
+    // must be the mean of its elements' receivers (the light of both kinds of shot), and
+    // the result independent of the threads.
+    let (src, _) = block_on_floor("subdivide 2 2 elements 6 6", 1e-3);
+    let scene = scene(&src);
+    let mesh = Mesh::new(&scene);
+    assert!(has_coarse_shots(&mesh));
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new()))
+    };
+    let (one, two) = (run(1), run(2));
+    let bits = |v: &[DVec3]| v.iter().flat_map(|b| b.to_array().map(f64::to_bits)).collect::<Vec<_>>();
+    assert_eq!(bits(&one.radiosity), bits(&two.radiosity));
+    assert_eq!(bits(&one.receiver_radiosity), bits(&two.receiver_radiosity));
+    let front = &mesh.surfaces[1];
+    let [m, n] = front.elements;
+    for (pj, pi) in (0..front.v).flat_map(|pj| (0..front.u).map(move |pi| (pj, pi))) {
+        let mean = (0..n)
+            .flat_map(|b| (0..m).map(move |a| (pi * m + a, pj * n + b)))
+            .map(|(i, j)| one.receiver_radiosity[front.receiver(i, j)].x)
+            .sum::<f64>()
+            / f64::from(m * n);
+        let patch = one.radiosity[front.patch(pi, pj)].x;
+        assert!(patch > 0.05, "patch ({pi}, {pj}) lit: {patch}");
+        assert!((patch - mean).abs() <= 1e-12 * patch, "patch ({pi}, {pj}): {patch} against its elements' {mean}");
+    }
 }

@@ -42,8 +42,8 @@
 //! 1. the shooter (and its blocks) clipped and expressed in the surface's frame
 //!    (`kernel::Polygon`), the candidate occluders and their shadows on the surface's
 //!    plane (`visibility`);
-//! 2. per band of 8 receiver rows (in parallel on large surfaces): per tile of 8 x 8
-//!    receivers, the shadows that meet it (none: no rays; one covering it: no form
+//! 2. per band of 8 receiver rows (in parallel on large surfaces): per tile of up to
+//!    8 x 8 receivers, the shadows that meet it (none: no rays; one covering it: no form
 //!    factors either), the form factors 8 receivers at a time (`kernel`, AVX-512 or AVX2
 //!    where the CPU has them), point-in-shadow tests for the rays, and the receivers'
 //!    radiosity (structure of arrays);
@@ -268,15 +268,17 @@ const COARSE_SPLIT: u32 = 5;
 const COARSE_ELEMENTS: usize = 8;
 const COARSE_PATCHES: usize = 100;
 /// In a coarse shot, a surface's patches less than this many of their quarters' sizes
-/// from the shooter take it on their elements, if they are at least `COARSE_NEAR_SHARE`
-/// of the surface: next to the shooter a quarter's light varies steeply across it, and
-/// its centre stood for it badly. (At 1, the 2k room's solve took 15% more
-/// instructions, at 0.5 7%, moving no surface by more than 0.2% more.) (The patches of a floor that a block stands on shoot
-/// late, having less free area or light: a face of the block on a floor of 16 x 16
-/// patches of 5 x 5 elements got 4% too little of the floor's light.) A smaller share
-/// moves its surface's mean little, and costs as much: on every surface next to the
-/// shooter, a patch of elements instead of a few quarters.
+/// from the shooter take it on their elements: next to the shooter a quarter's light
+/// varies steeply across it, and its centre stood for it badly. (The patches of a floor
+/// that a block stands on shoot late, having less free area or light: a face of the
+/// block on a floor of 16 x 16 patches of 5 x 5 elements got 4.2% too little of the
+/// floor's light.) At 1 the 2k room's solve took 15% more instructions, at 0.5 7%, no
+/// surface's mean more than 0.2% apart.
 const COARSE_NEAR: f64 = 0.5;
+/// ... if those patches are at least this share of their surface (all of it, with vertex
+/// receivers: a row of vertices between the two kinds would take both). Fewer move the
+/// surface's mean little and cost as much: on every surface beside the shooter, patches
+/// of elements instead of a few quarters.
 const COARSE_NEAR_SHARE: f64 = 0.25;
 
 /// A band of up to `BAND_ROWS` receiver rows of one surface: receivers
@@ -632,11 +634,12 @@ pub struct Solver<'m> {
     /// Per receiver, by channel (structure of arrays, so a row of receivers updates in
     /// three vector operations).
     receiver_radiosity: Channels,
-    /// Per receiver: what the last shot added (valid on the surfaces that received it).
+    /// Per receiver: what the last shot added (valid where it was received: on the
+    /// surfaces that got light, in a coarse shot only on their patches near the shooter).
     delta: Channels,
     /// Coarse shots: per surface its coarse receivers (the centres of each patch's
     /// quarters: `coarse_grid`), the bands over them, and what the last coarse shot
-    /// added to each.
+    /// added to each (valid on the quarters it was received on).
     coarse_surfaces: Vec<SurfaceMesh>,
     coarse_bands: Vec<Band>,
     coarse_delta: Channels,
@@ -876,8 +879,9 @@ impl<'m> Solver<'m> {
 
         // Per receiving surface, the surfaces in parallel (`run_surfaces`): (1) what the
         // surface receives: the shooter's blocks clipped to its plane, its candidate
-        // occluders and their shadows; (2) its receivers, band by band (coarse: the
-        // patch quarters); (3) its elements and patches gather the increments. One
+        // occluders and their shadows; (2) its receivers, band by band (in a coarse
+        // shot, the patch quarters but near the shooter: `run_surfaces`); (3) its
+        // elements and patches gather the increments. One
         // fork-join a shot, not one a step: no surface waits for the slowest one's
         // step before.
         let prep = ReceivingContext {
@@ -1502,8 +1506,9 @@ impl Rect {
 }
 
 /// What a shot reads: step 1's and step 3's contexts and the passes its surfaces
-/// receive by: the fine one, and in coarse shots the coarse one, for every patch not
-/// near the shooter (`Pass::near_patches`).
+/// receive by: the fine one, and in coarse shots the coarse one, for every patch but
+/// those near the shooter (`Pass::near_patches`, if `COARSE_NEAR_SHARE` of their
+/// surface).
 struct Shot<'a> {
     prep: ReceivingContext<'a>,
     gather: GatherContext<'a>,
@@ -1575,6 +1580,9 @@ fn run_surfaces(shot: &Shot, receiving: &mut [Receiving], first: usize, out: Sho
     }
     let Some(rec) = receiving.first_mut() else { return };
     shot.prep.prepare(first, &shot.fine.ctx.surfaces[first], rec);
+    if !rec.active {
+        return;
+    }
     let rec = &*rec;
     let sm = &shot.prep.mesh.surfaces[first];
     let ShotSlices { mut fine, coarse, patches } = out;
@@ -1603,14 +1611,12 @@ fn run_surfaces(shot: &Shot, receiving: &mut [Receiving], first: usize, out: Sho
             None => pass.run(first, rec, slices, &[whole((cols, rows))]),
         }
     }
-    if rec.active {
-        let d = SurfaceIncrements {
-            fine: fine.increments(),
-            coarse: coarse.as_ref().map(|(_, slices)| slices.increments()),
-            fine_patches: near,
-        };
-        gather_surface(&shot.gather, first, &d, patches);
-    }
+    let d = SurfaceIncrements {
+        fine: fine.increments(),
+        coarse: coarse.as_ref().map(|(_, slices)| slices.increments()),
+        fine_patches: near,
+    };
+    gather_surface(&shot.gather, first, &d, patches);
 }
 
 /// Runs `op` on every band, splitting the bands between threads (rayon) down to about
@@ -2024,13 +2030,15 @@ impl ReceivingContext<'_> {
 #[derive(Clone, Copy)]
 struct ShotContext<'a> {
     mesh: &'a Mesh,
-    /// The receiving surfaces' grids: the mesh's, or (coarse shots) their patch grids.
+    /// The receiving surfaces' grids: the mesh's, or (a coarse shot's coarse pass) their
+    /// patches' quarters.
     receivers: &'a [SurfaceMesh],
     surfaces: &'a [SurfaceInfo],
     shooter: &'a Shooter,
     rays: u8,
     kernel: Kernel,
-    /// A coarse shot: `receivers` are patch quarters, which no straddling applies to.
+    /// A coarse shot's coarse pass: `receivers` are patch quarters (which straddle by
+    /// `SurfaceInfo::coarse_straddles`).
     coarse: bool,
 }
 
@@ -2994,9 +3002,8 @@ mod tests {
                 let times = parts.iter().chain([&rect]).filter(|r| r.contains(i, j)).count();
                 assert_eq!(times, 1, "{rect:?}: cell ({i}, {j})");
             }
-            let share = rect.share(cols, rows);
-            assert_eq!(share, (rect.columns.len() * rect.rows.len()) as f64 / 20.0);
         }
+        assert_eq!(Rect { columns: 1..3, rows: 1..2 }.share(cols, rows), 0.1);
         assert_eq!(Rect { columns: 1..2, rows: 0..3 }.scaled([4, 2]), Rect { columns: 4..8, rows: 0..6 });
     }
 
