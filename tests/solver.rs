@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 use glam::DVec3;
 use gnrad::mesh::Mesh;
 use gnrad::scene::{Limits, Scene};
-use gnrad::solve::{formfactor::point_to_polygon, Cancel, Observer, Progress, SolveConfig, Solver, Stop};
+use gnrad::solve::{formfactor::point_to_polygon, Cancel, Observer, Progress, Solution, SolveConfig, Solver, Stop};
 
 fn scene(src: &str) -> Scene {
     Scene::from_script(src, &Limits::default()).unwrap_or_else(|e| panic!("{e:?}"))
@@ -342,21 +342,25 @@ fn cornell_small() -> Scene {
     s
 }
 
-#[test]
-fn results_are_bit_identical_with_one_or_two_threads() {
-    let scene = cornell_small();
-    let mesh = Mesh::new(&scene);
+/// Solves `scene` on a pool of one thread and on one of two, checks that the two agree
+/// to the bit (shots, patches' radiosity, receivers' radiosity), and returns the first.
+fn solve_on_one_and_two_threads(scene: &Scene, mesh: &Mesh) -> Solution {
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new()))
+        pool.install(|| Solver::new(scene, mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new()))
     };
     let (one, two) = (run(1), run(2));
     assert_eq!(one.stats.shots, two.stats.shots);
-    assert!(one
-        .radiosity
-        .iter()
-        .zip(&two.radiosity)
-        .all(|(a, b)| a.to_array().map(f64::to_bits) == b.to_array().map(f64::to_bits)));
+    let bits = |v: &[DVec3]| v.iter().flat_map(|b| b.to_array().map(f64::to_bits)).collect::<Vec<_>>();
+    assert_eq!(bits(&one.radiosity), bits(&two.radiosity));
+    assert_eq!(bits(&one.receiver_radiosity), bits(&two.receiver_radiosity));
+    one
+}
+
+#[test]
+fn results_are_bit_identical_with_one_or_two_threads() {
+    let scene = cornell_small();
+    solve_on_one_and_two_threads(&scene, &Mesh::new(&scene));
 }
 
 struct CancelAfter {
@@ -654,16 +658,7 @@ fn with_elements_results_are_bit_identical_with_one_or_two_threads() {
     for overshoot in [1.0, 1.2] {
         let mut scene = cornell_elements();
         scene.solve.relaxation = overshoot;
-        let mesh = Mesh::new(&scene);
-        let run = |threads| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-            pool.install(|| Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new()))
-        };
-        let (one, two) = (run(1), run(2));
-        assert_eq!(one.stats.shots, two.stats.shots);
-        let bits = |v: &[DVec3]| v.iter().flat_map(|b| b.to_array().map(f64::to_bits)).collect::<Vec<_>>();
-        assert_eq!(bits(&one.radiosity), bits(&two.radiosity));
-        assert_eq!(bits(&one.receiver_radiosity), bits(&two.receiver_radiosity));
+        solve_on_one_and_two_threads(&scene, &Mesh::new(&scene));
     }
 }
 
@@ -932,6 +927,11 @@ fn a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho() {
     }
 }
 
+/// The scene has coarse shots: at least 100 patches, 8 elements a patch on average.
+fn has_coarse_shots(mesh: &Mesh) -> bool {
+    mesh.patch_count() >= 100 && mesh.element_count() >= 8 * mesh.patch_count()
+}
+
 #[test]
 fn coarse_shots_leave_the_floor_under_a_block_dark() {
     // Late shots (the last 2% of the light) are received at patch quarters, each quarter's
@@ -947,7 +947,7 @@ fn coarse_shots_leave_the_floor_under_a_block_dark() {
     let scene = closed_gems_room(true);
     let mesh = Mesh::new(&scene);
     let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
-    assert!(solution.stats.shots > 0 && mesh.patch_count() >= 100, "a room with coarse shots");
+    assert!(solution.stats.shots > 0 && has_coarse_shots(&mesh), "a room with coarse shots");
     // The blocks' footprints in (x, z), corners in order (benches/scenes/gems-room-2k-e4.gn).
     let footprints = [
         [(53.104, 64.104), (109.36, 96.604), (76.896, 152.896), (20.604, 120.396)],
@@ -1351,11 +1351,6 @@ fn block_on_floor(front: &str, threshold: f64) -> (String, impl Fn(f64, f64, f64
     (src, at)
 }
 
-/// The scene has coarse shots: at least 100 patches, 8 elements a patch on average.
-fn has_coarse_shots(mesh: &Mesh) -> bool {
-    mesh.patch_count() >= 100 && mesh.element_count() >= 8 * mesh.patch_count()
-}
-
 #[test]
 fn a_face_of_a_block_gets_the_light_of_the_floor_it_stands_on_in_coarse_shots_too() {
     // `block_on_floor`'s front face must get the exact light of the floor in front of
@@ -1402,14 +1397,7 @@ fn coarse_shots_received_partly_on_elements_keep_every_patch_the_mean_of_its_ele
     let scene = scene(&src);
     let mesh = Mesh::new(&scene);
     assert!(has_coarse_shots(&mesh));
-    let run = |threads| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new()))
-    };
-    let (one, two) = (run(1), run(2));
-    let bits = |v: &[DVec3]| v.iter().flat_map(|b| b.to_array().map(f64::to_bits)).collect::<Vec<_>>();
-    assert_eq!(bits(&one.radiosity), bits(&two.radiosity));
-    assert_eq!(bits(&one.receiver_radiosity), bits(&two.receiver_radiosity));
+    let one = solve_on_one_and_two_threads(&scene, &mesh);
     let front = &mesh.surfaces[1];
     let [m, n] = front.elements;
     for (pj, pi) in (0..front.v).flat_map(|pj| (0..front.u).map(move |pi| (pj, pi))) {
