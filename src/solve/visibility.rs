@@ -419,17 +419,17 @@ impl Shadow {
     /// blocked. Vectorises over the lanes.
     #[inline(always)]
     pub fn block_row(&self, s: &[f64; 8], t: f64, clear: &mut [f64; 8]) {
-        let mut inside = [true; 8];
+        // Per lane 1 once outside some edge (NaN counts as outside, as in `contains`), else
+        // 0, as f64 lanes (selects and a multiply, which vectorise; bools did not).
+        let mut outside = [0.0f64; 8];
         for k in 0..self.count as usize {
             let (a, c) = (self.a[k], self.b[k] * t + self.c[k]);
             for l in 0..8 {
-                inside[l] &= a * s[l] + c > 0.0;
+                outside[l] = if a * s[l] + c > 0.0 { outside[l] } else { 1.0 };
             }
         }
         for l in 0..8 {
-            if inside[l] {
-                clear[l] = 0.0;
-            }
+            clear[l] *= outside[l];
         }
     }
 
@@ -584,18 +584,30 @@ mod tests {
             let mut target = v(&mut next, -1.0, 2.0);
             target.z = next() * 3.0 + 0.1;
             let cast = Shadow::cast(&occluder, &frame, &coords, target, 0, 4.0);
-            for _ in 0..200 {
-                let (s, t) = (next() * 4.0 - 1.5, next() * 4.0 - 1.5);
-                let origin = plane.point(s, t);
-                let traced = blocks(&occluder, &Ray::new(origin, target - origin));
-                let shadowed = match &cast {
-                    Cast::Shadow(sh) => sh.contains(s, t),
-                    Cast::None => false,
-                    Cast::Trace => panic!("target above the plane"),
-                };
-                assert_eq!(traced, shadowed, "occluder {occluder:?} target {target} at ({s}, {t})");
-                rays += 1;
-                blocked_rays += usize::from(traced);
+            // In rows of 8 origins sharing t, as the solver's rows test them (`block_row`,
+            // which must clear exactly the blocked lanes and leave the rest as they were).
+            for _ in 0..25 {
+                let t = next() * 4.0 - 1.5;
+                let ss: [f64; 8] = std::array::from_fn(|_| next() * 4.0 - 1.5);
+                let before: [f64; 8] = std::array::from_fn(|l| if l == 3 { 0.0 } else { 1.0 });
+                let mut row = before;
+                if let Cast::Shadow(sh) = &cast {
+                    sh.block_row(&ss, t, &mut row);
+                }
+                for (l, &s) in ss.iter().enumerate() {
+                    let origin = plane.point(s, t);
+                    let traced = blocks(&occluder, &Ray::new(origin, target - origin));
+                    let shadowed = match &cast {
+                        Cast::Shadow(sh) => sh.contains(s, t),
+                        Cast::None => false,
+                        Cast::Trace => panic!("target above the plane"),
+                    };
+                    assert_eq!(traced, shadowed, "occluder {occluder:?} target {target} at ({s}, {t})");
+                    let expected = if traced { 0.0 } else { before[l] };
+                    assert_eq!(row[l], expected, "block_row: occluder {occluder:?} target {target} at ({s}, {t})");
+                    rays += 1;
+                    blocked_rays += usize::from(traced);
+                }
             }
         }
         assert!(blocked_rays > rays / 50, "too few blocked rays to be a test: {blocked_rays} of {rays}");
