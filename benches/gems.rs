@@ -5,6 +5,7 @@
 //!
 //!     cargo bench --bench gems                    # elements, frames, scaling (minutes)
 //!     cargo bench --bench gems -- elements        # the rooms re-expressed with elements
+//!     cargo bench --bench gems -- layouts         # the 2k room in other layouts of ~2k elements
 //!     cargo bench --bench gems -- given           # the 2k and 10k rooms as given (plain)
 //!     cargo bench --bench gems -- given-all       # ... and the 30k and 100k (an hour)
 //!     cargo bench --bench gems -- agreement       # 30k with elements vs plain 30k (minutes)
@@ -157,6 +158,62 @@ fn elements(runs: usize, reference: &Option<HashMap<String, f64>>) -> Vec<(usize
         points.push((run.elements, st.seconds));
     }
     points
+}
+
+/// The 2k room in layouts of about 2k elements (`layouts`): 2k-e4 and the floor5 room,
+/// and each with one surface, or the short block, cut otherwise. At this size a block
+/// face's mean moves by about a per cent with where elements and rays fall (see
+/// docs/performance.md, Not reached): how far is what this prints.
+fn layouts(runs: usize, reference: &Option<HashMap<String, f64>>) {
+    println!("== The 2k room in layouts of about 2k elements");
+    let read = |name: &str| std::fs::read_to_string(format!("{SCENES}/{name}")).expect("run from the crate root");
+    let (e4, floor5) = (read("gems-room-2k-e4.gn"), read("gems-room-2k-e4-floor5.gn"));
+    // A layout: the room it starts from, and per edit the `gn_model` lines it applies to
+    // (by name prefix) and what it replaces there.
+    type Edit = (&'static str, &'static str, &'static str);
+    let cases: [(&str, &str, &[Edit]); 9] = [
+        ("2k-e4", &e4, &[]),
+        ("2k-e4, floor 3 x 3 a patch", &e4, &[("floor", "elements 4 4", "elements 3 3")]),
+        ("2k-e4, floor 6 x 6 a patch", &e4, &[("floor", "elements 4 4", "elements 6 6")]),
+        ("2k-e4, light 3 x 3 patches", &e4, &[("light", "subdivide 2 2", "subdivide 3 3")]),
+        ("floor5", &floor5, &[]),
+        ("floor5, light 3 x 3 patches", &floor5, &[("light", "subdivide 2 2", "subdivide 3 3")]),
+        ("floor5, ceiling 5 x 5 a patch", &floor5, &[("ceiling", "elements 4 4", "elements 5 5")]),
+        ("floor5, short block 6 x 6", &floor5, &[("short_", "elements 5 5", "elements 6 6")]),
+        (
+            "floor5, floor 10 x 10 patches of 2 x 2",
+            &floor5,
+            &[("floor", "subdivide 4 4 elements 5 5", "subdivide 10 10 elements 2 2")],
+        ),
+    ];
+    let mut within = 0;
+    for (name, base, edits) in cases {
+        let mut src = base.to_string();
+        for (prefix, from, to) in edits {
+            let prefix = format!("gn_model {prefix}");
+            let lines = src.lines().map(|l| {
+                if l.starts_with(&prefix) {
+                    assert!(l.contains(from), "{name}: no {from:?} in {l}");
+                    l.replace(from, to)
+                } else {
+                    l.to_string()
+                }
+            });
+            src = lines.collect::<Vec<_>>().join("\n");
+        }
+        let run = solve(&scene_from(&src), runs);
+        let st = &run.solution.stats;
+        within += usize::from(reference.as_ref().is_some_and(|r| worst(&run.means, r).0 <= 0.01));
+        println!(
+            "layouts/{name:40} {:4} patches {:5} elements {:4} shots {:6.3} s  {}",
+            run.patches,
+            run.elements,
+            st.shots,
+            st.seconds,
+            accuracy(&run, reference)
+        );
+    }
+    println!("layouts: {within} of {} within 1% on every surface", cases.len());
 }
 
 /// How time grows with the element count: the slope of log(time) over log(elements).
@@ -533,6 +590,9 @@ fn bench() {
     if run("elements") {
         let points = elements(runs, &reference);
         scaling(&points);
+    }
+    if explicit("layouts") {
+        layouts(runs, &reference);
     }
     if explicit("given") || explicit("given-all") {
         given(runs, explicit("given-all"), &reference);
