@@ -75,7 +75,9 @@ fn worst(means: &[(String, f64)], against: &HashMap<String, f64>) -> (f64, Strin
         .iter()
         .filter_map(|(name, m)| {
             let r = *against.get(name)?;
-            (r > 0.0).then(|| ((m - r).abs() / r, name.clone()))
+            // A NaN mean is as wrong as can be (compared as it is, the fold would skip it).
+            let error = (m - r).abs() / r;
+            (r > 0.0).then(|| (if error.is_nan() { f64::INFINITY } else { error }, name.clone()))
         })
         .fold((0.0, String::new()), |a, b| if b.0 > a.0 { b } else { a })
 }
@@ -188,19 +190,7 @@ fn layouts(runs: usize, reference: &Option<HashMap<String, f64>>) {
     ];
     let mut within = 0;
     for (name, base, edits) in cases {
-        let mut src = base.to_string();
-        for (prefix, from, to) in edits {
-            let prefix = format!("gn_model {prefix}");
-            let lines = src.lines().map(|l| {
-                if l.starts_with(&prefix) {
-                    assert!(l.contains(from), "{name}: no {from:?} in {l}");
-                    l.replace(from, to)
-                } else {
-                    l.to_string()
-                }
-            });
-            src = lines.collect::<Vec<_>>().join("\n");
-        }
+        let src = edits.iter().fold(base.to_string(), |src, &(prefix, from, to)| relayout(&src, prefix, from, to));
         let run = solve(&scene_from(&src), runs);
         let st = &run.solution.stats;
         within += usize::from(reference.as_ref().is_some_and(|r| worst(&run.means, r).0 <= 0.01));
@@ -213,7 +203,29 @@ fn layouts(runs: usize, reference: &Option<HashMap<String, f64>>) {
             accuracy(&run, reference)
         );
     }
-    println!("layouts: {within} of {} within 1% on every surface", cases.len());
+    if reference.is_some() {
+        println!("layouts: {within} of {} within 1% on every surface", cases.len());
+    }
+}
+
+/// `src` with `from` replaced by `to` in the `gn_model` lines of the surfaces whose names
+/// start with `prefix` (at least one, each holding `from`).
+fn relayout(src: &str, prefix: &str, from: &str, to: &str) -> String {
+    let prefix = format!("gn_model {prefix}");
+    let mut edited = 0;
+    let lines: Vec<String> = src
+        .lines()
+        .map(|line| {
+            if !line.starts_with(&prefix) {
+                return line.to_string();
+            }
+            assert!(line.contains(from), "no {from:?} in {line}");
+            edited += 1;
+            line.replace(from, to)
+        })
+        .collect();
+    assert!(edited > 0, "no line starts with {prefix:?}");
+    lines.join("\n")
 }
 
 /// How time grows with the element count: the slope of log(time) over log(elements).

@@ -234,9 +234,10 @@ const MAX_LEVEL: usize = 4;
 /// coarse ones across the rest. (3 until blocks shot whole sent their light from their
 /// light's centroid, the first-order term that the extra refinement bought: at 2 the
 /// element rooms move by at most 0.04% and take 20-28% less time; at 1.6 the 2k rooms
-/// take about 9% fewer instructions, their layouts' worst surfaces move by at most 0.07%, the
-/// larger rooms' by at most 0.12%; at 1.5 the worst element of the closed-form test of
-/// blocks, `every_element_near_a_shooter_...`, went from 2.7e-4 to 4.7e-4.)
+/// take 8.6-9.2% fewer instructions, the worst surfaces of seven 2k layouts move by at
+/// most 0.07%, of the larger rooms by at most 0.12%; at 1.5 the worst element of the
+/// closed-form test of blocks, `every_element_near_a_shooter_...`, went from 2.7e-4 to
+/// 4.7e-4.)
 const NEAR: f64 = 1.6;
 /// A block of several elements whose uncovered part (`contact`) its convex cut leaves
 /// more than this share of out shoots whole, and counts `SCATTERED_SIZE` times its size

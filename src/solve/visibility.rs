@@ -416,7 +416,8 @@ impl Shadow {
     }
 
     /// Clears `clear[l]` (sets it to 0) for the lanes whose ray from (s[l], t) is
-    /// blocked. Vectorises over the lanes.
+    /// blocked. Vectorises over the lanes. `clear` must be finite and at least 0 (the
+    /// solver's are 0 or 1): a lane is cleared by multiplying it by 0.
     #[inline(always)]
     pub fn block_row(&self, s: &[f64; 8], t: f64, clear: &mut [f64; 8]) {
         // Per lane 1 once outside some edge (NaN counts as outside, as in `contains`), else
