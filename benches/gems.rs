@@ -42,8 +42,12 @@ const REFERENCES: &[(&str, u64, f64)] = &[
 ];
 
 fn load(name: &str) -> Scene {
-    let src = std::fs::read_to_string(format!("{SCENES}/{name}")).expect("run from the crate root");
-    scene_from(&src)
+    scene_from(&script(name))
+}
+
+/// The text of benchmark scene `name`.
+fn script(name: &str) -> String {
+    std::fs::read_to_string(format!("{SCENES}/{name}")).expect("run from the crate root")
 }
 
 fn scene_from(src: &str) -> Scene {
@@ -168,8 +172,7 @@ fn elements(runs: usize, reference: &Option<HashMap<String, f64>>) -> Vec<(usize
 /// docs/performance.md, Not reached): how far is what this prints.
 fn layouts(runs: usize, reference: &Option<HashMap<String, f64>>) {
     println!("== The 2k room in layouts of about 2k elements");
-    let read = |name: &str| std::fs::read_to_string(format!("{SCENES}/{name}")).expect("run from the crate root");
-    let (e4, floor5) = (read("gems-room-2k-e4.gn"), read("gems-room-2k-e4-floor5.gn"));
+    let (e4, floor5) = (script("gems-room-2k-e4.gn"), script("gems-room-2k-e4-floor5.gn"));
     // A layout: the room it starts from, and per edit the `gn_model` lines it applies to
     // (by name prefix) and what it replaces there.
     type Edit = (&'static str, &'static str, &'static str);

@@ -298,6 +298,23 @@ struct Band {
     col1: u32,
 }
 
+/// Every surface's receivers (of `surfaces`, a grid of them) as bands of up to
+/// `BAND_ROWS` whole rows, in surface order.
+fn bands_over(surfaces: &[SurfaceMesh]) -> Vec<Band> {
+    let mut bands = Vec::new();
+    for (s, sm) in surfaces.iter().enumerate() {
+        let (cols, rows) = sm.receiver_grid();
+        let mut row0 = 0;
+        while row0 < rows {
+            let band_rows = tile_span(rows - row0, BAND_ROWS);
+            let start = sm.first_receiver as usize + row0 as usize * cols as usize;
+            bands.push(Band { surface: s as u32, row0, rows: band_rows, start, col0: 0, col1: cols });
+            row0 += band_rows;
+        }
+    }
+    bands
+}
+
 /// What one surface needs for the solve, fixed at the start.
 #[derive(Clone, Debug)]
 struct SurfaceInfo {
@@ -683,19 +700,11 @@ impl<'m> Solver<'m> {
             .collect();
         let mut receiver_radiosity = Channels::with_capacity(mesh.receiver_count());
         let mut element_unshot = Channels::with_capacity(mesh.element_count());
-        let mut bands = Vec::new();
+        let bands = bands_over(&mesh.surfaces);
         let mut bounds = Aabb::EMPTY;
-        for (s, (sm, info)) in mesh.surfaces.iter().zip(&surfaces).enumerate() {
+        for (sm, info) in mesh.surfaces.iter().zip(&surfaces) {
             receiver_radiosity.extend(info.emission, sm.receiver_count());
             element_unshot.extend(info.emission, sm.element_count());
-            let (cols, rows) = sm.receiver_grid();
-            let mut row0 = 0;
-            while row0 < rows {
-                let band_rows = tile_span(rows - row0, BAND_ROWS);
-                let start = sm.first_receiver as usize + row0 as usize * cols as usize;
-                bands.push(Band { surface: s as u32, row0, rows: band_rows, start, col0: 0, col1: cols });
-                row0 += band_rows;
-            }
             bounds = bounds.union(info.bounds);
         }
         let scale = bounds.extent().max_element().max(bounds.min.abs().max(bounds.max.abs()).max_element());
@@ -736,17 +745,7 @@ impl<'m> Solver<'m> {
                 coarse_straddles(&mesh.surfaces[r], &coarse_surfaces[r], &info.covers, scene.solve.shadow_rays);
         }
         let coarse_count = coarse_surfaces.iter().map(SurfaceMesh::receiver_count).sum();
-        let mut coarse_bands = Vec::new();
-        for (s, sm) in coarse_surfaces.iter().enumerate() {
-            let (cols, rows) = sm.receiver_grid();
-            let mut row0 = 0;
-            while row0 < rows {
-                let band_rows = tile_span(rows - row0, BAND_ROWS);
-                let start = sm.first_receiver as usize + row0 as usize * cols as usize;
-                coarse_bands.push(Band { surface: s as u32, row0, rows: band_rows, start, col0: 0, col1: cols });
-                row0 += band_rows;
-            }
-        }
+        let coarse_bands = bands_over(&coarse_surfaces);
         let mut solver = Solver {
             mesh,
             shadow_rays: scene.solve.shadow_rays,
