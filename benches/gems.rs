@@ -15,6 +15,7 @@
 //!     cargo bench --bench gems -- memory          # peak memory per element, 100k elements
 //!     cargo bench --bench gems -- reference       # recompute the fine reference (40 min)
 //!     cargo bench --bench gems -- map A.gn B.gn floor  # where two solves differ, element by element
+//!     cargo bench --bench gems -- transport A.gn B.gn  # ... surface by surface, by the light's path
 //!
 //! Accuracy is measured against the fine reference, `scenes/gems-room-100k.reference.json`:
 //! per surface, the area-weighted mean radiosity (mean of R, G, B); the figure is the
@@ -629,6 +630,13 @@ fn bench() {
         }
         return;
     }
+    if let Some(i) = args.iter().position(|a| a == "transport") {
+        match (args.get(i + 1), args.get(i + 2)) {
+            (Some(a), Some(b)) => transport(a, b),
+            _ => println!("usage: transport A.gn B.gn"),
+        }
+        return;
+    }
     if run("frames") {
         frames(runs);
     }
@@ -705,4 +713,61 @@ fn map(a: &str, b: &str, name: &str) {
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let (ma, mb) = (mean(&av), mean(&b_means));
     println!("means: {a} {ma:.5e}, {b} resampled {mb:.5e} ({:+.2}%)", 100.0 * (ma - mb) / mb);
+}
+
+/// `transport A.gn B.gn`: where two solves of the same room differ, by the path the light
+/// took. Per receiving surface, its mean's difference (A less B, in per cent of B's mean)
+/// and the surfaces whose shots made most of it: each shot's change to every surface's
+/// mean is booked to the shooter's surface (overshooting's debts included), so a
+/// receiver's paths sum to its mean less its emission. With B a fine solve (100k-e8), the
+/// pairs with the largest differences are where A's discretisation loses or gains light.
+fn transport(a: &str, b: &str) {
+    let solve_one = |path: &str| {
+        let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+        let scene = scene_from(&src);
+        let mesh = Mesh::new(&scene);
+        let threshold = SolveConfig::from_scene(&scene).settings.threshold;
+        let n = scene.surfaces.len();
+        let means = |solver: &Solver| -> Vec<f64> {
+            (0..n).map(|k| mesh.surface_mean(k, solver.radiosity()).element_sum() / 3.0).collect()
+        };
+        let mut solver = Solver::new(&scene, &mesh);
+        // by_path[from][to]: what `from`'s shots added to `to`'s mean.
+        let mut by_path = vec![vec![0.0; n]; n];
+        let mut before = means(&solver);
+        let emitted = before.clone();
+        while solver.unshot_fraction() > threshold {
+            let Some(shooter) = solver.shoot_next() else { break };
+            let after = means(&solver);
+            let from = mesh.patch_surface[shooter] as usize;
+            for (to, (a, b)) in after.iter().zip(&before).enumerate() {
+                by_path[from][to] += a - b;
+            }
+            before = after;
+        }
+        let names: Vec<String> = scene.surfaces.iter().map(|s| s.name.clone()).collect();
+        (names, by_path, before, emitted, solver.shots())
+    };
+    let (names, path_a, mean_a, _, shots_a) = solve_one(a);
+    let (names_b, path_b, mean_b, emitted, shots_b) = solve_one(b);
+    assert_eq!(names, names_b, "the same surfaces in the same order");
+    println!("{a} ({shots_a} shots) less {b} ({shots_b} shots), per cent of {b}'s mean:");
+    println!("  receiver: total; largest differences by shooting surface (its share of the receiver's light in {b})");
+    for (to, name) in names.iter().enumerate() {
+        // Emitters (whose mean is their emission) and surfaces no light reaches.
+        let m = mean_b[to];
+        if emitted[to] > 0.0 || m <= 0.0 {
+            continue;
+        }
+        let mut paths: Vec<(f64, &str, f64)> = (0..names.len())
+            .filter(|&from| path_a[from][to] != 0.0 || path_b[from][to] != 0.0)
+            .map(|from| {
+                (100.0 * (path_a[from][to] - path_b[from][to]) / m, names[from].as_str(), 100.0 * path_b[from][to] / m)
+            })
+            .collect();
+        paths.sort_by(|x, y| y.0.abs().total_cmp(&x.0.abs()));
+        let listed: Vec<String> =
+            paths.iter().take(4).map(|(d, from, share)| format!("{from} {d:+.2} (of {share:.1}%)")).collect();
+        println!("  {name:12} {:+.2}%: {}", 100.0 * (mean_a[to] - m) / m, listed.join(", "));
+    }
 }
