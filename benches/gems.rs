@@ -140,6 +140,7 @@ fn elements(runs: usize, reference: &Option<HashMap<String, f64>>) -> Vec<(usize
     let mut points = Vec::new();
     for name in [
         "gems-room-2k-e4.gn",
+        "gems-room-2k-e4-floor5.gn",
         "gems-room-10k-e4.gn",
         "gems-room-30k-e12.gn",
         "gems-room-30k-e8.gn",
@@ -151,7 +152,7 @@ fn elements(runs: usize, reference: &Option<HashMap<String, f64>>) -> Vec<(usize
         let run = solve(&scene, runs);
         let st = &run.solution.stats;
         println!(
-            "elements/{name:24} {:5} patches {:6} elements {:6} shots {:7.3} s  {}",
+            "elements/{name:26} {:5} patches {:6} elements {:6} shots {:7.3} s  {}",
             run.patches,
             run.elements,
             st.shots,
