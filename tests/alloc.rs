@@ -1,7 +1,7 @@
 //! The solver's inner loop allocates nothing once its buffers have grown: a shot's
-//! polygons, shadows, bands and gathers reuse the solver's own buffers (a `Vec` per shot
-//! would cost a 2k room's shots more than their kernels on a busy allocator). Its own
-//! test binary, because it counts every allocation of the process.
+//! polygons, shadows, bands and gathers reuse the solver's own buffers, so a shot costs
+//! its arithmetic and no allocator's locks or page faults, on however many threads. Its
+//! own test binary, because it counts every allocation of the process.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
