@@ -51,14 +51,23 @@ fn script(name: &str) -> String {
     std::fs::read_to_string(format!("{SCENES}/{name}")).expect("run from the crate root")
 }
 
+/// The scene in file `path` (any path: the variants the modes take on the command line).
+fn scene_file(path: &str) -> Scene {
+    scene_from(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}")))
+}
+
 fn scene_from(src: &str) -> Scene {
     Scene::from_script(src, &Limits { max_patches: 1_000_000, ..Limits::default() }).expect("a valid benchmark scene")
 }
 
 /// Per surface name, the mean radiosity (mean over R, G, B) of a solution.
 fn surface_means(scene: &Scene, mesh: &Mesh, radiosity: &[DVec3]) -> Vec<(String, f64)> {
-    let mean = |k: usize| mesh.surface_mean(k, radiosity).element_sum() / 3.0;
-    scene.surfaces.iter().enumerate().map(|(k, s)| (s.name.clone(), mean(k))).collect()
+    scene.surfaces.iter().enumerate().map(|(k, s)| (s.name.clone(), surface_mean(mesh, k, radiosity))).collect()
+}
+
+/// Surface `k`'s area-weighted mean radiosity, the mean of R, G and B.
+fn surface_mean(mesh: &Mesh, k: usize, radiosity: &[DVec3]) -> f64 {
+    mesh.surface_mean(k, radiosity).element_sum() / 3.0
 }
 
 /// The reference's per-surface means, if the file is there.
@@ -275,8 +284,7 @@ fn given(runs: usize, all: bool, reference: &Option<HashMap<String, f64>>) {
 fn agreement(path: &str) {
     println!("== {path} with elements against the plain solve at the same element resolution");
     let name = path.rsplit('/').next().unwrap_or(path);
-    let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let with = scene_from(&src);
+    let with = scene_file(path);
     let mut plain = with.clone();
     for s in &mut plain.surfaces {
         if let Some([m, n]) = s.elements.take() {
@@ -652,8 +660,7 @@ fn bench() {
 /// Any scene file (`cargo bench --bench gems -- path/to/room.gn`): time, and each
 /// surface against the reference, to try a variant of a room.
 fn file(path: &str, runs: usize, reference: &Option<HashMap<String, f64>>) {
-    let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let run = solve(&scene_from(&src), runs);
+    let run = solve(&scene_file(path), runs);
     let st = &run.solution.stats;
     println!(
         "file/{path}: {} patches {} elements {} shots {:.3} s  {}",
@@ -676,8 +683,7 @@ fn file(path: &str, runs: usize, reference: &Option<HashMap<String, f64>>) {
 /// elements whose centres it holds, in per cent of B's surface mean; then B's means.
 fn map(a: &str, b: &str, name: &str) {
     let solve_one = |path: &str| {
-        let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-        let scene = scene_from(&src);
+        let scene = scene_file(path);
         let mesh = Mesh::new(&scene);
         let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
         let k = scene.surfaces.iter().position(|s| s.name == name).unwrap_or_else(|| panic!("{path}: no {name}"));
@@ -724,14 +730,12 @@ fn map(a: &str, b: &str, name: &str) {
 /// pairs with the largest differences are where A's discretisation loses or gains light.
 fn transport(a: &str, b: &str) {
     let solve_one = |path: &str| {
-        let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-        let scene = scene_from(&src);
+        let scene = scene_file(path);
         let mesh = Mesh::new(&scene);
         let threshold = SolveConfig::from_scene(&scene).settings.threshold;
         let n = scene.surfaces.len();
-        let means = |solver: &Solver| -> Vec<f64> {
-            (0..n).map(|k| mesh.surface_mean(k, solver.radiosity()).element_sum() / 3.0).collect()
-        };
+        let means =
+            |solver: &Solver| -> Vec<f64> { (0..n).map(|k| surface_mean(&mesh, k, solver.radiosity())).collect() };
         let mut solver = Solver::new(&scene, &mesh);
         // by_path[from][to]: what `from`'s shots added to `to`'s mean.
         let mut by_path = vec![vec![0.0; n]; n];
