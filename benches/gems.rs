@@ -16,6 +16,7 @@
 //!     cargo bench --bench gems -- reference       # recompute the fine reference (40 min)
 //!     cargo bench --bench gems -- map A.gn B.gn floor  # where two solves differ, element by element
 //!     cargo bench --bench gems -- transport A.gn B.gn  # ... surface by surface, by the light's path
+//!     cargo bench --bench gems -- feet            # the blocks' faces lit by the floor alone, by element size
 //!
 //! Accuracy is measured against the fine reference, `scenes/gems-room-100k.reference.json`:
 //! per surface, the area-weighted mean radiosity (mean of R, G, B); the figure is the
@@ -240,6 +241,75 @@ fn relayout(src: &str, prefix: &str, from: &str, to: &str) -> String {
         .collect();
     assert!(edited > 0, "no line starts with {prefix:?}");
     lines.join("\n")
+}
+
+/// The blocks on the floor under the lamp, without the room's walls and ceiling, so that
+/// the block faces' light is the floor's, undiluted: how the faces converge at their feet.
+/// The 2k room's patches with its elements cut in 1, 2 and 4 each way, and only the
+/// floor's or only the blocks', against the same scene with 4 times the patches and 8
+/// times the elements each way (about 1.7 cm), solved to 1e-4 (session 14: within 0.3%
+/// of one with twice those elements each way). Per cent per face.
+fn feet() {
+    println!("== The blocks on the floor, without walls and ceiling: the faces' light from the floor");
+    let walls = ["ceiling", "left", "back", "right"];
+    let open: String = script("gems-room-2k-e4.gn")
+        .lines()
+        .filter(|l| !walls.iter().any(|w| l.starts_with(&format!("gn_model {w} "))))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let fine = scene_from(
+        &open
+            .replace("threshold 0.001", "threshold 0.0001")
+            .lines()
+            .map(|l| subdivided(l, 4, 2, |_| true))
+            .collect::<Vec<_>>()
+            .join("\n"),
+    );
+    let reference = solve(&fine, 1);
+    let reference: HashMap<String, f64> = reference.means.into_iter().collect();
+    let faces = ["short_a", "short_b", "short_c", "short_d", "tall_a", "tall_b", "tall_c", "tall_d"];
+    println!(
+        "feet/{:32} {:>8} {:>5}  {}",
+        "elements cut",
+        "elements",
+        "shots",
+        faces.map(|f| format!("{f:>8}")).join("")
+    );
+    // Which surfaces' elements a case cuts.
+    type Which = fn(&str) -> bool;
+    let cases: [(&str, u32, Which); 5] = [
+        ("1 x 1 (the 2k room's)", 1, |_| true),
+        ("2 x 2", 2, |_| true),
+        ("4 x 4", 4, |_| true),
+        ("4 x 4, the floor's only", 4, |name| name == "floor"),
+        ("4 x 4, the blocks' only", 4, |name| name.starts_with("short_") || name.starts_with("tall_")),
+    ];
+    for (name, k, which) in cases {
+        let src = open.lines().map(|l| subdivided(l, 1, k, which)).collect::<Vec<_>>().join("\n");
+        let run = solve(&scene_from(&src), 1);
+        let means: HashMap<&str, f64> = run.means.iter().map(|(n, m)| (n.as_str(), *m)).collect();
+        let errors = faces.map(|f| format!("{:+7.2}%", 100.0 * (means[f] / reference[f] - 1.0)));
+        println!("feet/{name:32} {:>8} {:>5}  {}", run.elements, run.solution.stats.shots, errors.join(""));
+    }
+}
+
+/// A `gn_model` line with its patches multiplied by `patches` each way, and its elements
+/// (if it has them, and `which` takes its name) by `elements`; other lines unchanged.
+fn subdivided(line: &str, patches: u32, elements: u32, which: impl Fn(&str) -> bool) -> String {
+    let words: Vec<&str> = line.split(' ').collect();
+    if words.first() != Some(&"gn_model") || !words.get(1).is_some_and(|n| which(n)) {
+        return line.to_string();
+    }
+    let mut out: Vec<String> = words.iter().map(|w| w.to_string()).collect();
+    for (key, factor) in [("subdivide", patches), ("elements", elements)] {
+        if let Some(i) = words.iter().position(|w| *w == key) {
+            for w in &mut out[i + 1..i + 3] {
+                let n: u32 = w.parse().expect("a count after subdivide or elements");
+                *w = (n * factor).to_string();
+            }
+        }
+    }
+    out.join(" ")
 }
 
 /// How time grows with the element count: the slope of log(time) over log(elements).
@@ -618,6 +688,9 @@ fn bench() {
     }
     if explicit("layouts") {
         layouts(runs, &reference);
+    }
+    if explicit("feet") {
+        feet();
     }
     if explicit("given") || explicit("given-all") {
         given(runs, explicit("given-all"), &reference);
