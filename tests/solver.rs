@@ -1156,6 +1156,46 @@ fn a_floor_element_in_a_slot_narrower_than_its_rays_spread_still_gets_light() {
 }
 
 #[test]
+fn a_receiver_near_a_shooter_sees_each_of_its_elements_by_its_own_ray() {
+    // A floor element 0.6 below a 2 x 2 lamp of 4 x 4 elements, and four small plates
+    // halfway up, each hiding exactly one stratum's ray target (the centre of a quarter of
+    // the lamp) from it: a square of 0.1 of the lamp each. One ray per stratum called the
+    // whole lamp hidden (no light at all); a ray per element (the finest blocks the
+    // element's row sees) finds the rest of it. Against the exact direct light: the
+    // point-to-polygon form factor to the lamp less those to the four hidden squares
+    // (0.86% of it). Each element's ray sees its element whole: measured +0.86%.
+    let (rho, e, h) = (0.5, 1.0, 0.6);
+    let r = DVec3::new(0.875, 0.0, 0.875);
+    let quarters = [(0.5, 0.5), (1.5, 0.5), (0.5, 1.5), (1.5, 1.5)].map(|(x, z)| DVec3::new(x, h, z));
+    let mut script = format!(
+        "gn_material f radiosity reflect {rho} {rho} {rho}\n\
+         gn_material b radiosity reflect 0 0 0\n\
+         gn_material lamp radiosity reflect 0 0 0 emission {e} {e} {e}\n\
+         gn_model floor recsurface {{{{0 0 0}} {{0 0 2}} {{2 0 0}}}} elements 8 8 material f\n\
+         gn_model lamp recsurface {{{{0 {h} 0}} {{2 {h} 0}} {{0 {h} 2}}}} elements 4 4 material lamp\n"
+    );
+    for (k, q) in quarters.iter().enumerate() {
+        // Halfway between the receiver and the target, facing down.
+        let c = (r + *q) / 2.0;
+        let (x0, x1, z0, z1, y) = (c.x - 0.05, c.x + 0.05, c.z - 0.05, c.z + 0.05, c.y);
+        script += &format!("gn_model plate{k} recsurface {{{{{x0} {y} {z0}}} {{{x1} {y} {z0}}} {{{x0} {y} {z1}}}}} material b\n");
+    }
+    script += "gn_camera c eye 1 1 4 lookat 1 0 1 shadows 4\ngn_render c threshold 0.0001\n";
+    let scene = scene(&script);
+    let mesh = Mesh::new(&scene);
+    let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+    let got = solution.receiver_radiosity[mesh.surfaces[0].receiver(3, 3)].x;
+    let square = |c: DVec3, half: f64| {
+        [(-half, -half), (half, -half), (half, half), (-half, half)].map(|(dx, dz)| c + DVec3::new(dx, 0.0, dz))
+    };
+    let lamp = point_to_polygon(r, DVec3::Y, &square(DVec3::new(1.0, h, 1.0), 1.0), -DVec3::Y);
+    let hidden: f64 = quarters.iter().map(|q| point_to_polygon(r, DVec3::Y, &square(*q, 0.05), -DVec3::Y)).sum();
+    let expected = rho * e * (lamp - hidden);
+    let off = (got - expected) / expected;
+    assert!(off.abs() < 0.015, "element {got:.5}, exact {expected:.5} ({:.2}% hidden), {:+.2}%", 100.0 * hidden / lamp, 100.0 * off);
+}
+
+#[test]
 fn faces_across_a_slot_get_the_light_of_the_floor_between_them_however_large_its_patches() {
     // The floor between two boxes lights the faces across the slot. A floor patch under
     // both boxes cannot send its light from one convex part of what they leave free:

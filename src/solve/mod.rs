@@ -2119,9 +2119,10 @@ impl ShotContext<'_> {
             let straddled = !straddles.is_empty()
                 && !matches!(view, View::Blocked)
                 && straddle(straddles, band, &tile, cols, &mut pieces_of);
-            let mut ss = [0.0; LANES];
-            for (l, s) in ss.iter_mut().enumerate() {
-                *s = sm.receiver_s(col0 + (l as u32).min(ncol - 1));
+            let (mut ss, mut ray_ss) = ([0.0; LANES], [0.0; LANES]);
+            for l in 0..LANES {
+                let i = col0 + (l as u32).min(ncol - 1);
+                (ss[l], ray_ss[l]) = (sm.receiver_s(i), sm.ray_s(i));
             }
             let s_end = ss[LANES - 1];
             // A tile far from the shooter for its size sees it as one polygon whose form
@@ -2149,6 +2150,8 @@ impl ShotContext<'_> {
             // Near the shooter: the blocks far from the whole tile interpolate as the
             // whole shooter does for far tiles; the rows refine the others.
             let split = if far || !smooth { None } else { self.split_blocks(sm, info, &tile, &ss, rec, tile_blocks) };
+            let per_block_rays = sm.has_elements && matches!(view, View::Partial(_) | View::Trace);
+            let targets = shooter.sample_count.clamp(1, 4);
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
                 let row = r * cols_us + col0 as usize;
                 let mut delta = [[0.0f64; LANES]; 3];
@@ -2192,15 +2195,22 @@ impl ShotContext<'_> {
                             most = most.max(2);
                         }
                     }
+                    let ray_t = sm.ray_t(band.row0 + r as u32);
                     for piece in 0..most.max(1) {
                         let (mut xp, mut yp, mut box_p) = (x, y, row_box);
                         let mut weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
                         let mut vp = *vr;
+                        // Where each lane's own rays to the finest blocks leave (in (s, t)).
+                        let mut origin = [(0.0, ray_t); LANES];
+                        for (o, &s) in origin.iter_mut().zip(&ray_ss) {
+                            o.0 = s;
+                        }
                         for l in 0..LANES {
                             let Some(st) = pieces(l) else { continue };
                             let count = usize::from(st.piece_count);
                             let p = &st.pieces[piece.min(count - 1)];
                             let (fs, ft) = p.centroid;
+                            origin[l] = (fs, ft);
                             xp[l] = fs * info.sx + ft * info.tx;
                             yp[l] = ft * info.ty;
                             box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
@@ -2219,6 +2229,7 @@ impl ShotContext<'_> {
                         for (l, half) in halves.iter().enumerate() {
                             let Some(parts) = half else { continue };
                             let (share, (fs, ft)) = parts[piece.min(1)];
+                            origin[l] = (fs, ft);
                             xp[l] = fs * info.sx + ft * info.tx;
                             yp[l] = ft * info.ty;
                             box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
@@ -2332,7 +2343,29 @@ impl ShotContext<'_> {
                                 }
                                 let Some(poly) = rec.polygon(b) else { continue };
                                 self.kernel.row(poly, x, y, &mut f);
-                                let vs = &vr[stratum_of(block)];
+                                let mut own = [0.0; LANES];
+                                let vs = if children == 0 && per_block_rays {
+                                    // A finest block near the row, from a receiver that
+                                    // some target is hidden from: its own ray, not its
+                                    // stratum's. A narrow gap (a slot between two blocks)
+                                    // shows a receiver a sliver of a large shooter, where
+                                    // a stratum's one target sees all of it or none. (Where
+                                    // every target is seen, the shooter is taken as seen
+                                    // whole, as before: a ray per block there costs 11%
+                                    // more on the 2k room and moves no face by 0.1%.)
+                                    for (l, v) in own.iter_mut().enumerate().take(n) {
+                                        if (0..targets).all(|k| vr[k][l] == 1.0) {
+                                            *v = 1.0;
+                                            continue;
+                                        }
+                                        let (os, ot) = origin[l];
+                                        let o = [sm.shape.point(os, ot)];
+                                        *v = visibility::unblocked_fraction(self.mesh, candidates, &o, block.center, &mut cache);
+                                    }
+                                    &own
+                                } else {
+                                    &vr[stratum_of(block)]
+                                };
                                 for l in 0..LANES {
                                     let fv = f[l] * vs[l];
                                     part[0][l] += block.power.x * fv;
