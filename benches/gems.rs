@@ -151,6 +151,7 @@ fn elements(runs: usize, reference: &Option<HashMap<String, f64>>) -> Vec<(usize
     for name in [
         "gems-room-2k-e4.gn",
         "gems-room-2k-e4-floor5.gn",
+        "gems-room-2k-slot.gn",
         "gems-room-10k-e4.gn",
         "gems-room-30k-e12.gn",
         "gems-room-30k-e8.gn",
@@ -178,17 +179,21 @@ fn elements(runs: usize, reference: &Option<HashMap<String, f64>>) -> Vec<(usize
     points
 }
 
-/// The 2k room in layouts of about 2k elements (`layouts`): 2k-e4 and the floor5 room,
-/// and each with one surface, or the short block, cut otherwise. At this size a block
-/// face's mean moves by about a per cent with where elements and rays fall (see
-/// docs/performance.md, Not reached): how far is what this prints.
+/// The 2k room in layouts of about 2k elements (`layouts`), in two families. The first:
+/// 2k-e4 and the floor5 room, and each with one surface, or the short block, cut
+/// otherwise. The second: the slot room (2k-e4 with the slot's faces and the floor in
+/// finer elements), and it with one surface, the short block's other faces or the slot's
+/// faces cut otherwise. At this size a block face's mean moves by about a per cent with
+/// where elements and rays fall (see docs/performance.md, Not reached): how far is what
+/// this prints.
 fn layouts(runs: usize, reference: &Option<HashMap<String, f64>>) {
     println!("== The 2k room in layouts of about 2k elements");
-    let (e4, floor5) = (script("gems-room-2k-e4.gn"), script("gems-room-2k-e4-floor5.gn"));
+    let (e4, floor5, slot) =
+        (script("gems-room-2k-e4.gn"), script("gems-room-2k-e4-floor5.gn"), script("gems-room-2k-slot.gn"));
     // A layout: the room it starts from, and per edit the `gn_model` lines it applies to
     // (by name prefix) and what it replaces there.
     type Edit = (&'static str, &'static str, &'static str);
-    let cases: [(&str, &str, &[Edit]); 9] = [
+    let uniform: [(&str, &str, &[Edit]); 9] = [
         ("2k-e4", &e4, &[]),
         ("2k-e4, floor 3 x 3 a patch", &e4, &[("floor", "elements 4 4", "elements 3 3")]),
         ("2k-e4, floor 6 x 6 a patch", &e4, &[("floor", "elements 4 4", "elements 6 6")]),
@@ -203,23 +208,47 @@ fn layouts(runs: usize, reference: &Option<HashMap<String, f64>>) {
             &[("floor", "subdivide 4 4 elements 5 5", "subdivide 10 10 elements 2 2")],
         ),
     ];
-    let mut within = 0;
-    for (name, base, edits) in cases {
-        let src = edits.iter().fold(base.to_string(), |src, &(prefix, from, to)| relayout(&src, prefix, from, to));
-        let run = solve(&scene_from(&src), runs);
-        let st = &run.solution.stats;
-        within += usize::from(reference.as_ref().is_some_and(|r| worst(&run.means, r).0 <= 0.01));
-        println!(
-            "layouts/{name:40} {:4} patches {:5} elements {:4} shots {:6.3} s  {}",
-            run.patches,
-            run.elements,
-            st.shots,
-            st.seconds,
-            accuracy(&run, reference)
-        );
-    }
-    if reference.is_some() {
-        println!("layouts: {within} of {} within 1% on every surface", cases.len());
+    let short_faces = ["short_a", "short_b", "short_d", "short_top"].map(|f| (f, "elements 5 5", "elements 6 6"));
+    let walls = ["left", "back", "right"].map(|w| (w, "elements 4 4", "elements 5 5"));
+    let slotted: [(&str, &str, &[Edit]); 10] = [
+        ("slot", &slot, &[]),
+        ("slot, light 3 x 3 patches", &slot, &[("light", "subdivide 2 2", "subdivide 3 3")]),
+        ("slot, ceiling 3 x 3 a patch", &slot, &[("ceiling", "elements 4 4", "elements 3 3")]),
+        ("slot, ceiling 5 x 5 a patch", &slot, &[("ceiling", "elements 4 4", "elements 5 5")]),
+        ("slot, floor 5 x 5 a patch", &slot, &[("floor", "elements 6 6", "elements 5 5")]),
+        ("slot, floor 7 x 7 a patch", &slot, &[("floor", "elements 6 6", "elements 7 7")]),
+        (
+            "slot, floor 8 x 8 patches of 3 x 3",
+            &slot,
+            &[("floor", "subdivide 4 4 elements 6 6", "subdivide 8 8 elements 3 3")],
+        ),
+        ("slot, short block's other faces 6 x 6", &slot, &short_faces),
+        ("slot, walls 5 x 5 a patch", &slot, &walls),
+        (
+            "slot, the slot's faces 12 across",
+            &slot,
+            &[("short_c", "elements 10 10", "elements 12 12"), ("tall_a", "elements 10 8", "elements 12 10")],
+        ),
+    ];
+    for family in [&uniform[..], &slotted[..]] {
+        let mut within = 0;
+        for &(name, base, edits) in family {
+            let src = edits.iter().fold(base.to_string(), |src, &(prefix, from, to)| relayout(&src, prefix, from, to));
+            let run = solve(&scene_from(&src), runs);
+            let st = &run.solution.stats;
+            within += usize::from(reference.as_ref().is_some_and(|r| worst(&run.means, r).0 <= 0.01));
+            println!(
+                "layouts/{name:40} {:4} patches {:5} elements {:4} shots {:6.3} s  {}",
+                run.patches,
+                run.elements,
+                st.shots,
+                st.seconds,
+                accuracy(&run, reference)
+            );
+        }
+        if reference.is_some() {
+            println!("layouts: {within} of {} within 1% on every surface", family.len());
+        }
     }
 }
 

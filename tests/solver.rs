@@ -1178,7 +1178,9 @@ fn a_receiver_near_a_shooter_sees_each_of_its_elements_by_its_own_ray() {
         // Halfway between the receiver and the target, facing down.
         let c = (r + *q) / 2.0;
         let (x0, x1, z0, z1, y) = (c.x - 0.05, c.x + 0.05, c.z - 0.05, c.z + 0.05, c.y);
-        script += &format!("gn_model plate{k} recsurface {{{{{x0} {y} {z0}}} {{{x1} {y} {z0}}} {{{x0} {y} {z1}}}}} material b\n");
+        script += &format!(
+            "gn_model plate{k} recsurface {{{{{x0} {y} {z0}}} {{{x1} {y} {z0}}} {{{x0} {y} {z1}}}}} material b\n"
+        );
     }
     script += "gn_camera c eye 1 1 4 lookat 1 0 1 shadows 4\ngn_render c threshold 0.0001\n";
     let scene = scene(&script);
@@ -1192,7 +1194,12 @@ fn a_receiver_near_a_shooter_sees_each_of_its_elements_by_its_own_ray() {
     let hidden: f64 = quarters.iter().map(|q| point_to_polygon(r, DVec3::Y, &square(*q, 0.05), -DVec3::Y)).sum();
     let expected = rho * e * (lamp - hidden);
     let off = (got - expected) / expected;
-    assert!(off.abs() < 0.015, "element {got:.5}, exact {expected:.5} ({:.2}% hidden), {:+.2}%", 100.0 * hidden / lamp, 100.0 * off);
+    assert!(
+        off.abs() < 0.015,
+        "element {got:.5}, exact {expected:.5} ({:.2}% hidden), {:+.2}%",
+        100.0 * hidden / lamp,
+        100.0 * off
+    );
 }
 
 #[test]

@@ -2351,8 +2351,10 @@ impl ShotContext<'_> {
                                     // shows a receiver a sliver of a large shooter, where
                                     // a stratum's one target sees all of it or none. (Where
                                     // every target is seen, the shooter is taken as seen
-                                    // whole, as before: a ray per block there costs 11%
-                                    // more on the 2k room and moves no face by 0.1%.)
+                                    // whole, as before: a ray per block there too costs
+                                    // another tenth of the 2k room's instructions and
+                                    // moves no face of the rooms that resolve the slot
+                                    // by more than 0.06 points.)
                                     for (l, v) in own.iter_mut().enumerate().take(n) {
                                         if (0..targets).all(|k| vr[k][l] == 1.0) {
                                             *v = 1.0;
@@ -2360,7 +2362,13 @@ impl ShotContext<'_> {
                                         }
                                         let (os, ot) = origin[l];
                                         let o = [sm.shape.point(os, ot)];
-                                        *v = visibility::unblocked_fraction(self.mesh, candidates, &o, block.center, &mut cache);
+                                        *v = visibility::unblocked_fraction(
+                                            self.mesh,
+                                            candidates,
+                                            &o,
+                                            block.center,
+                                            &mut cache,
+                                        );
                                     }
                                     &own
                                 } else {
