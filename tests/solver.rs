@@ -1156,6 +1156,43 @@ fn a_floor_element_in_a_slot_narrower_than_its_rays_spread_still_gets_light() {
 }
 
 #[test]
+fn the_converged_light_does_not_depend_on_the_overshoot() {
+    // Overshooting changes the path to the fixed point, not the fixed point. A block of
+    // elements shot whole sends its light from its light's centroid; one whose unshot
+    // light was a debt (negative: it had overshot) was shot back from its centre, so
+    // every debt left the centroid's correction in the room once more: in the Graphics
+    // Gems room the ceiling's mean, solved to 1e-5, was +0.08% with `overshoot 1.0` and
+    // +0.74% with 1.6. Here a table lit near one corner by a small lamp lights a ceiling
+    // above it, which lights it back, solved to 1e-7: with overshoot 1.6 and 1.9 the
+    // ceiling was 3.2% and 21% dark; now within 1% (measured +0.52% and +0.15%: blocks
+    // whose unshot light has both signs still send it from a centroid kept within them).
+    let script = |overshoot: f64| {
+        format!(
+            "gn_material white radiosity reflect 0.8 0.8 0.8\n\
+             gn_material lamp radiosity reflect 0 0 0 emission 50 50 50\n\
+             gn_model table recsurface {{{{0 0 0}} {{0 0 1}} {{1 0 0}}}} subdivide 1 1 elements 8 8 material white\n\
+             gn_model ceiling recsurface {{{{-0.5 1.4 -0.5}} {{1.5 1.4 -0.5}} {{-0.5 1.4 1.5}}}} subdivide 2 2 elements 4 4 material white\n\
+             gn_model lamp recsurface {{{{0.05 0.3 0.05}} {{0.15 0.3 0.05}} {{0.05 0.3 0.15}}}} material lamp\n\
+             gn_camera c eye 0.5 0.7 4 lookat 0.5 0.7 0 shadows 4\n\
+             gn_render c threshold 0.0000001 overshoot {overshoot}\n"
+        )
+    };
+    let plain = [face_mean(&scene(&script(1.0)), "ceiling"), face_mean(&scene(&script(1.0)), "table")];
+    for overshoot in [1.6, 1.9] {
+        let s = scene(&script(overshoot));
+        for (name, p) in ["ceiling", "table"].into_iter().zip(plain) {
+            let got = face_mean(&s, name);
+            let off = (got - p) / p;
+            assert!(
+                off.abs() < 0.01,
+                "{name}, overshoot {overshoot}: {got:.6} against {p:.6} without, {:+.2}%",
+                100.0 * off
+            );
+        }
+    }
+}
+
+#[test]
 fn a_receiver_near_a_shooter_sees_each_of_its_elements_by_its_own_ray() {
     // A floor element 0.6 below a 2 x 2 lamp of 4 x 4 elements, and four small plates
     // halfway up, each hiding exactly one stratum's ray target (the centre of a quarter of

@@ -1079,8 +1079,14 @@ impl<'m> Solver<'m> {
                     // (a wall's top, seen from the ceiling), too little. Not for a block a
                     // cover cuts (its shape is its free part). The centroid is of the light
                     // summed over channels, and kept within the block (overshooting leaves
-                    // unshot light of both signs, whose centroid can lie outside).
-                    if (i1 - i0) * (j1 - j0) > 1 && !cut && weight > 0.0 {
+                    // unshot light of both signs, whose centroid can lie outside). A block
+                    // whose light is a debt (negative: overshot) is shifted as well: it
+                    // takes back light that went out from its light's centroid; taken
+                    // back from its centre, each debt left the shift's correction behind
+                    // once more, and the converged light depended on the overshoot (the
+                    // Graphics Gems room's ceiling, solved to 1e-5, +0.74% with `overshoot
+                    // 1.6` against +0.08% with 1.0; now +0.26%).
+                    if (i1 - i0) * (j1 - j0) > 1 && !cut && weight != 0.0 {
                         let ds = (moment_s / weight / f64::from(m) - cs).clamp(-(s1 - s0) / 2.0, (s1 - s0) / 2.0);
                         let dt = (moment_t / weight / f64::from(n) - ct).clamp(-(t1 - t0) / 2.0, (t1 - t0) / 2.0);
                         let shift = ds * es + dt * et;
