@@ -1156,6 +1156,51 @@ fn a_floor_element_in_a_slot_narrower_than_its_rays_spread_still_gets_light() {
 }
 
 #[test]
+fn an_element_a_shadow_edge_crosses_near_the_shooter_is_lit_in_part() {
+    // The floor and lamp of the test above, and a black plate 2 cm over the floor whose
+    // edge (x = 0.86) crosses an element (x from 0.75 to 1) beside its centre: the element
+    // is 44% free. Each finest block of the lamp is seen by rays from the element's four
+    // ray origins, spread over it, so the element is lit in part; rays from its centre
+    // alone (under the plate) left it dark. Against the exact light: from each point of
+    // the element, the part of the lamp the plate's edge leaves in view is a rectangle, so
+    // the point-to-polygon form factor to it, averaged over a 200 x 200 grid of the
+    // element: within 15% (two of the four origins are free: measured +10.8%).
+    let (rho, e, h, edge, gap) = (0.5, 1.0, 0.6, 0.86, 0.02);
+    let script = format!(
+        "gn_material f radiosity reflect {rho} {rho} {rho}\n\
+         gn_material b radiosity reflect 0 0 0\n\
+         gn_material lamp radiosity reflect 0 0 0 emission {e} {e} {e}\n\
+         gn_model floor recsurface {{{{0 0 0}} {{0 0 2}} {{2 0 0}}}} elements 8 8 material f\n\
+         gn_model lamp recsurface {{{{0 {h} 0}} {{2 {h} 0}} {{0 {h} 2}}}} elements 4 4 material lamp\n\
+         gn_model plate recsurface {{{{{edge} {gap} -0.5}} {{{edge} {gap} 2.5}} {{2.5 {gap} -0.5}}}} material b\n\
+         gn_camera c eye 1 1 4 lookat 1 0 1 shadows 4\n\
+         gn_render c threshold 0.0001\n"
+    );
+    let scene = scene(&script);
+    let mesh = Mesh::new(&scene);
+    let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+    // The floor's s runs along z, t along x: element (3, 3) is x and z from 0.75 to 1.
+    let got = solution.receiver_radiosity[mesh.surfaces[0].receiver(3, 3)].x;
+    let n = 200;
+    let mut sum = 0.0;
+    for a in 0..n {
+        for b in 0..n {
+            let (x, z) = (0.75 + 0.25 * (a as f64 + 0.5) / n as f64, 0.75 + 0.25 * (b as f64 + 0.5) / n as f64);
+            // A ray from (x, 0) to the lamp at x' passes the plate's height at x + (x' - x)
+            // gap / h: in view where that is short of the edge.
+            let reach = (x + (edge - x) * h / gap).clamp(0.0, 2.0);
+            if reach > 0.0 {
+                let seen = [(0.0, 0.0), (reach, 0.0), (reach, 2.0), (0.0, 2.0)].map(|(lx, lz)| DVec3::new(lx, h, lz));
+                sum += point_to_polygon(DVec3::new(x, 0.0, z), DVec3::Y, &seen, -DVec3::Y);
+            }
+        }
+    }
+    let expected = rho * e * sum / (n * n) as f64;
+    let off = (got - expected) / expected;
+    assert!(off.abs() < 0.15, "element {got:.5}, exact {expected:.5}, {:+.1}%", 100.0 * off);
+}
+
+#[test]
 fn the_converged_light_does_not_depend_on_the_overshoot() {
     // Overshooting changes the path to the fixed point, not the fixed point. A block of
     // elements shot whole sends its light from its light's centroid; one whose unshot
@@ -1177,7 +1222,8 @@ fn the_converged_light_does_not_depend_on_the_overshoot() {
              gn_render c threshold 0.0000001 overshoot {overshoot}\n"
         )
     };
-    let plain = [face_mean(&scene(&script(1.0)), "ceiling"), face_mean(&scene(&script(1.0)), "table")];
+    let without = scene(&script(1.0));
+    let plain = ["ceiling", "table"].map(|name| face_mean(&without, name));
     for overshoot in [1.6, 1.9] {
         let s = scene(&script(overshoot));
         for (name, p) in ["ceiling", "table"].into_iter().zip(plain) {

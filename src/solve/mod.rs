@@ -2158,6 +2158,10 @@ impl ShotContext<'_> {
             let split = if far || !smooth { None } else { self.split_blocks(sm, info, &tile, &ss, rec, tile_blocks) };
             let per_block_rays = sm.has_elements && matches!(view, View::Partial(_) | View::Trace);
             let targets = shooter.sample_count.clamp(1, 4);
+            // The stratum rays' origin offsets across an element (one origin where they
+            // all leave from the receiver: vertex receivers).
+            let offsets = self.origin_offsets(sm);
+            let spread = if offsets.iter().all(|&o| o == (0.0, 0.0)) { &offsets[..1] } else { &offsets[..targets] };
             for (r, vr) in vis.iter().enumerate().take(band.rows as usize) {
                 let row = r * cols_us + col0 as usize;
                 let mut delta = [[0.0f64; LANES]; 3];
@@ -2206,17 +2210,21 @@ impl ShotContext<'_> {
                         let (mut xp, mut yp, mut box_p) = (x, y, row_box);
                         let mut weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
                         let mut vp = *vr;
-                        // Where each lane's own rays to the finest blocks leave (in (s, t)).
-                        let mut origin = [(0.0, ray_t); LANES];
-                        for (o, &s) in origin.iter_mut().zip(&ray_ss) {
-                            o.0 = s;
+                        // Where each lane's own rays to the finest blocks leave (in (s, t)):
+                        // its stratum rays' origins, spread over the element (a penumbra
+                        // across it lights it in part), a piece's own, or a half's centroid.
+                        let mut origins = [([(0.0, 0.0); 4], spread.len()); LANES];
+                        for ((o, _), &s) in origins.iter_mut().zip(&ray_ss) {
+                            for (o, d) in o.iter_mut().zip(spread) {
+                                *o = (s + d.0, ray_t + d.1);
+                            }
                         }
                         for l in 0..LANES {
                             let Some(st) = pieces(l) else { continue };
                             let count = usize::from(st.piece_count);
                             let p = &st.pieces[piece.min(count - 1)];
                             let (fs, ft) = p.centroid;
-                            origin[l] = (fs, ft);
+                            origins[l] = (p.origins, targets);
                             xp[l] = fs * info.sx + ft * info.tx;
                             yp[l] = ft * info.ty;
                             box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
@@ -2235,7 +2243,7 @@ impl ShotContext<'_> {
                         for (l, half) in halves.iter().enumerate() {
                             let Some(parts) = half else { continue };
                             let (share, (fs, ft)) = parts[piece.min(1)];
-                            origin[l] = (fs, ft);
+                            origins[l] = ([(fs, ft); 4], 1);
                             xp[l] = fs * info.sx + ft * info.tx;
                             yp[l] = ft * info.ty;
                             box_p = box_p.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
@@ -2350,28 +2358,40 @@ impl ShotContext<'_> {
                                 let Some(poly) = rec.polygon(b) else { continue };
                                 self.kernel.row(poly, x, y, &mut f);
                                 let mut own = [0.0; LANES];
-                                let vs = if children == 0 && per_block_rays {
+                                // (Not to a block centre on or behind the receiving plane,
+                                // where a ray would pass behind the receiver: the shooter
+                                // crosses that plane, and the stratum's targets lie in
+                                // front of it.)
+                                let vs = if children == 0
+                                    && per_block_rays
+                                    && sm.shape.distance(block.center) > 1e-9 * block.size
+                                {
                                     // A finest block near the row, from a receiver that
-                                    // some target is hidden from: its own ray, not its
-                                    // stratum's. A narrow gap (a slot between two blocks)
-                                    // shows a receiver a sliver of a large shooter, where
-                                    // a stratum's one target sees all of it or none. (Where
-                                    // every target is seen, the shooter is taken as seen
-                                    // whole, as before: a ray per block there too costs
-                                    // another tenth of the 2k room's instructions and
-                                    // moves no face of the rooms that resolve the slot
-                                    // by more than 0.06 points.)
+                                    // some target is hidden from: its own rays (from the
+                                    // lane's ray origins), not its stratum's. A narrow gap
+                                    // (a slot between two blocks) shows a receiver a sliver
+                                    // of a large shooter, where a stratum's one target sees
+                                    // all of it or none. (Where every target is seen, the
+                                    // shooter is taken as seen whole, as before: a ray per
+                                    // block there too costs another tenth of the 2k room's
+                                    // instructions and moves no face of the rooms that
+                                    // resolve the slot by more than 0.06 points.)
                                     for (l, v) in own.iter_mut().enumerate().take(n) {
-                                        if (0..targets).all(|k| vr[k][l] == 1.0) {
+                                        // (A traced view holds the targets' weighted sum,
+                                        // whose rounding may leave it a hair under 1.)
+                                        if (0..targets).all(|k| vr[k][l] >= 1.0 - 1e-9) {
                                             *v = 1.0;
                                             continue;
                                         }
-                                        let (os, ot) = origin[l];
-                                        let o = [sm.shape.point(os, ot)];
+                                        if weight[l] == 0.0 || f[l] == 0.0 {
+                                            continue;
+                                        }
+                                        let (st, count) = origins[l];
+                                        let points = st.map(|(os, ot)| sm.shape.point(os, ot));
                                         *v = visibility::unblocked_fraction(
                                             self.mesh,
                                             candidates,
-                                            &o,
+                                            &points[..count],
                                             block.center,
                                             &mut cache,
                                         );
