@@ -1084,6 +1084,15 @@ fn a_floor_around_a_box_keeps_its_light_wherever_its_elements_edges_fall() {
 }
 
 /// Surface `name`'s mean radiosity (red) in `scene` solved.
+/// The red radiosity of element (i, j) of a script's first surface (its floor), solved
+/// with the script's own settings.
+fn floor_element(script: &str, i: u32, j: u32) -> f64 {
+    let scene = scene(script);
+    let mesh = Mesh::new(&scene);
+    let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
+    solution.receiver_radiosity[mesh.surfaces[0].receiver(i, j)].x
+}
+
 fn face_mean(scene: &Scene, name: &str) -> f64 {
     let mesh = Mesh::new(scene);
     let solution = Solver::new(scene, &mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new());
@@ -1176,11 +1185,8 @@ fn an_element_a_shadow_edge_crosses_near_the_shooter_is_lit_in_part() {
          gn_camera c eye 1 1 4 lookat 1 0 1 shadows 4\n\
          gn_render c threshold 0.0001\n"
     );
-    let scene = scene(&script);
-    let mesh = Mesh::new(&scene);
-    let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
     // The floor's s runs along z, t along x: element (3, 3) is x and z from 0.75 to 1.
-    let got = solution.receiver_radiosity[mesh.surfaces[0].receiver(3, 3)].x;
+    let got = floor_element(&script, 3, 3);
     let n = 200;
     let mut sum = 0.0;
     for a in 0..n {
@@ -1266,10 +1272,7 @@ fn a_receiver_near_a_shooter_sees_each_of_its_elements_by_its_own_ray() {
         );
     }
     script += "gn_camera c eye 1 1 4 lookat 1 0 1 shadows 4\ngn_render c threshold 0.0001\n";
-    let scene = scene(&script);
-    let mesh = Mesh::new(&scene);
-    let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
-    let got = solution.receiver_radiosity[mesh.surfaces[0].receiver(3, 3)].x;
+    let got = floor_element(&script, 3, 3);
     let square = |c: DVec3, half: f64| {
         [(-half, -half), (half, -half), (half, half), (-half, half)].map(|(dx, dz)| c + DVec3::new(dx, 0.0, dz))
     };
@@ -1360,11 +1363,8 @@ fn a_floor_element_around_a_boxs_corner_gets_the_light_of_each_arm_as_that_arm_s
              gn_camera c eye 0.5 0.5 3 lookat 0.5 0.5 0 shadows 4\n\
              gn_render c threshold 0.0001\n"
         );
-        let scene = scene(&script);
-        let mesh = Mesh::new(&scene);
-        let solution = Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut (), &Cancel::new());
         // The floor's s runs along z (columns), t along x (rows): element (3, 3).
-        let got = solution.receiver_radiosity[mesh.surfaces[0].receiver(3, 3)].x;
+        let got = floor_element(&script, 3, 3);
         // The box, as the ray test sees it: does the segment from p to the lamp enter it?
         let blocked = |p: DVec3| {
             let d = lamp - p;
