@@ -1085,7 +1085,7 @@ impl<'m> Solver<'m> {
                     // back from its centre, each debt left the shift's correction behind
                     // once more, and the converged light depended on the overshoot (the
                     // Graphics Gems room's ceiling, solved to 1e-5, +0.74% with `overshoot
-                    // 1.6` against +0.08% with 1.0; now +0.26%).
+                    // 1.6` against +0.08% with 1.0; now +0.24%).
                     if (i1 - i0) * (j1 - j0) > 1 && !cut && weight != 0.0 {
                         let ds = (moment_s / weight / f64::from(m) - cs).clamp(-(s1 - s0) / 2.0, (s1 - s0) / 2.0);
                         let dt = (moment_t / weight / f64::from(n) - ct).clamp(-(t1 - t0) / 2.0, (t1 - t0) / 2.0);
