@@ -2205,20 +2205,24 @@ impl ShotContext<'_> {
                             most = most.max(2);
                         }
                     }
-                    let ray_t = sm.ray_t(band.row0 + r as u32);
-                    for piece in 0..most.max(1) {
-                        let (mut xp, mut yp, mut box_p) = (x, y, row_box);
-                        let mut weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
-                        let mut vp = *vr;
-                        // Where each lane's own rays to the finest blocks leave (in (s, t)):
-                        // its stratum rays' origins, spread over the element (a penumbra
-                        // across it lights it in part), a piece's own, or a half's centroid.
-                        let mut origins = [([(0.0, 0.0); 4], spread.len()); LANES];
-                        for ((o, _), &s) in origins.iter_mut().zip(&ray_ss) {
+                    // Where each lane's own rays to the finest blocks leave (in (s, t)):
+                    // its stratum rays' origins, spread over the element (a penumbra
+                    // across it lights it in part); a piece's own, or a half's centroid,
+                    // below. Only where those rays can be cast.
+                    let mut row_origins = [([(0.0, 0.0); 4], spread.len()); LANES];
+                    if per_block_rays {
+                        let ray_t = sm.ray_t(band.row0 + r as u32);
+                        for ((o, _), &s) in row_origins.iter_mut().zip(&ray_ss) {
                             for (o, d) in o.iter_mut().zip(spread) {
                                 *o = (s + d.0, ray_t + d.1);
                             }
                         }
+                    }
+                    for piece in 0..most.max(1) {
+                        let (mut xp, mut yp, mut box_p) = (x, y, row_box);
+                        let mut weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
+                        let mut vp = *vr;
+                        let mut origins = row_origins;
                         for l in 0..LANES {
                             let Some(st) = pieces(l) else { continue };
                             let count = usize::from(st.piece_count);
@@ -2387,7 +2391,10 @@ impl ShotContext<'_> {
                                             continue;
                                         }
                                         let (st, count) = origins[l];
-                                        let points = st.map(|(os, ot)| sm.shape.point(os, ot));
+                                        let mut points = [DVec3::ZERO; 4];
+                                        for (p, &(os, ot)) in points.iter_mut().zip(&st[..count]) {
+                                            *p = sm.shape.point(os, ot);
+                                        }
                                         *v = visibility::unblocked_fraction(
                                             self.mesh,
                                             candidates,
