@@ -239,8 +239,12 @@ fn row<A: Arith>(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [
             let r = c2.sqrt();
             // theta = atan2(r, d) in [0, pi], from atan on [0, 1].
             let ad = d.abs();
-            let big = if r > ad { r } else { ad };
-            let small = if r > ad { ad } else { r };
+            // (As max and min, not as selects on `r > ad`: LLVM carried those selects
+            // through the arithmetic below and computed the division and the arctangent
+            // for both cases; `cargo bench --bench solve -- kernel`, AVX2: 31 to 21 ns
+            // per receiver.)
+            let big = r.max(ad);
+            let small = r.min(ad);
             let inv = 1.0 / (big * r);
             let t = small * r * inv; // small / big
             let w = cz * big * inv; // n . c / |c|
