@@ -239,6 +239,12 @@ const MAX_LEVEL: usize = 4;
 /// closed-form test of blocks, `every_element_near_a_shooter_...`, went from 2.7e-4 to
 /// 4.7e-4.)
 const NEAR: f64 = 1.6;
+/// `NEAR` in coarse shots (`COARSE_BELOW`): what is left to shoot is a small, smooth
+/// remainder, and a row's refinement of the shooter's light into blocks costs as much as
+/// in the first shots (the 2k slot room: 6.6% fewer instructions; its surfaces' means,
+/// and those of 19 layouts of about 2k elements and of the 10k to 100k rooms, move by at
+/// most 0.07 points).
+const COARSE_SHOT_NEAR: f64 = 1.0;
 /// A block of several elements whose uncovered part (`contact`) its convex cut leaves
 /// more than this share of out shoots whole, and counts `SCATTERED_SIZE` times its size
 /// for `NEAR`.
@@ -571,6 +577,9 @@ struct Shooter {
     level_size: [f64; MAX_LEVEL + 1],
     levels: usize,
     blocks: Vec<Block>,
+    /// A block shoots whole to receivers at least this many times its size away: `NEAR`,
+    /// or in a coarse shot `COARSE_SHOT_NEAR`.
+    near: f64,
     /// Its rays aim where its light is (`samples` weighted), and surfaces lie on part of
     /// it: surfaces that see only part of its light aim at that part (`aim_in_front`).
     weighted: bool,
@@ -589,6 +598,7 @@ impl Shooter {
             level_size: [0.0; MAX_LEVEL + 1],
             levels: 0,
             blocks: Vec::new(),
+            near: NEAR,
             weighted: false,
             covered: false,
         }
@@ -630,7 +640,7 @@ impl Shooter {
     /// The coarsest level whose blocks are at most 1/NEAR of `distance` (the finest
     /// level if none is), among the first `levels`.
     fn level_for(&self, distance: f64, levels: usize) -> usize {
-        (0..levels).find(|&l| NEAR * self.level_size[l] <= distance).unwrap_or(levels - 1)
+        (0..levels).find(|&l| self.near * self.level_size[l] <= distance).unwrap_or(levels - 1)
     }
 }
 
@@ -877,7 +887,11 @@ impl<'m> Solver<'m> {
         let shooter_surface = mesh.patch_surface[shooter] as usize;
         let corners = mesh.patch_corners(shooter);
         let normal = mesh.patch_normal(shooter);
+        let coarse = mesh.patch_count() >= COARSE_PATCHES
+            && mesh.element_count() >= COARSE_ELEMENTS * mesh.patch_count()
+            && self.unshot_fraction() < COARSE_BELOW;
         self.prepare_shooter(shooter, omega);
+        self.shooter.near = if coarse { COARSE_SHOT_NEAR } else { NEAR };
         let shot = &self.shooter;
 
         // Per receiving surface, the surfaces in parallel (`run_surfaces`): (1) what the
@@ -899,9 +913,6 @@ impl<'m> Solver<'m> {
             rays,
             scale: self.scale,
         };
-        let coarse = mesh.patch_count() >= COARSE_PATCHES
-            && mesh.element_count() >= COARSE_ELEMENTS * mesh.patch_count()
-            && self.unshot_fraction() < COARSE_BELOW;
         let fine = ShotContext {
             mesh,
             receivers: &mesh.surfaces,
@@ -1977,7 +1988,7 @@ impl ReceivingContext<'_> {
         }
         for b in 0..shot.level_start[rec.levels - 1] {
             let block = &shot.blocks[b];
-            let near = b == 0 || NEAR * block.size > box_distance(&info.bounds, &block.bounds);
+            let near = b == 0 || shot.near * block.size > box_distance(&info.bounds, &block.bounds);
             if rec.polygon_of[b] == NO_POLYGON || !near {
                 continue;
             }
@@ -2353,7 +2364,7 @@ impl ShotContext<'_> {
                                 let children = usize::from(block.child_count);
                                 if children > 0
                                     && usize::from(block.level) + 1 < rec.levels
-                                    && NEAR * block.size > box_distance(row_box, &block.bounds)
+                                    && shooter.near * block.size > box_distance(row_box, &block.bounds)
                                 {
                                     stack[top..top + children].copy_from_slice(&block.children[..children]);
                                     top += children;
@@ -2522,7 +2533,7 @@ impl ShotContext<'_> {
         let tile_box = Aabb::from_points(&corners);
         let diagonal = (corners[2] - corners[0]).length().max((corners[3] - corners[1]).length());
         let root = &shooter.blocks[0];
-        if NEAR * root.size <= box_distance(&tile_box, &root.bounds) {
+        if shooter.near * root.size <= box_distance(&tile_box, &root.bounds) {
             return None;
         }
         let mut stack = [0u16; 4 * MAX_LEVEL + 4];
@@ -2536,7 +2547,7 @@ impl ShotContext<'_> {
             let block = &shooter.blocks[b];
             let distance = box_distance(&tile_box, &block.bounds);
             let children = usize::from(block.child_count);
-            let whole = NEAR * block.size <= distance;
+            let whole = shooter.near * block.size <= distance;
             // (A block none of whose children can be far enough to interpolate is left to
             // the rows: the rows far from it need none of them.)
             let hopeful = distance + 1.5 * block.size >= FAR_TILE * diagonal;
