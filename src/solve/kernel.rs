@@ -7,7 +7,7 @@
 //! own frame (receivers at z = 0, the plane's normal +z) and clipped to the part above the
 //! plane (the clip is the same for every point of a plane). Per receiver there remain, per
 //! polygon edge, a cross product, a square root, one division and an arctangent, which
-//! is a polynomial here (SLEEF's, 1 ulp on [0, 1]) so that it vectorises.
+//! is a polynomial here (to 7e-13 on [0, 1]) so that it vectorises.
 //!
 //! Numbers are `f64`: the closed-form tests ask for 1e-6 relative accuracy of single form
 //! factors, which `f32`'s 6e-8 rounding, amplified by the formula's cancellation, does
@@ -165,55 +165,48 @@ impl Arith for Separate {
     }
 }
 
-/// SLEEF's `atan2k` polynomial for atan(t) = t + t^3 P(t^2), t in [0, 1] (1 ulp), its
-/// coefficients as published.
-#[allow(clippy::excessive_precision)]
-const ATAN_COEFFICIENTS: [f64; 19] = [
-    -1.887_960_084_630_734_965_637_46e-5,
-    0.000_209_850_076_645_816_976_906_797,
-    -0.001_106_118_314_866_724_825_634_71,
-    0.003_700_267_441_887_131_192_324_03,
-    -0.008_898_961_958_876_554_917_408_09,
-    0.016_599_329_773_529_201_970_117,
-    -0.025_451_762_493_231_264_161_686_1,
-    0.033_785_258_000_135_306_999_389_7,
-    -0.040_762_919_127_683_650_000_193_4,
-    0.046_666_715_007_784_062_563_267_5,
-    -0.052_367_485_230_348_245_761_611_3,
-    0.058_766_639_292_667_358_085_431_3,
-    -0.066_657_357_936_108_052_598_456_2,
-    0.076_921_953_831_176_961_835_502_9,
-    -0.090_908_995_008_245_008_229_153,
-    0.111_111_105_648_261_418_443_745,
-    -0.142_857_142_667_713_293_837_65,
-    0.199_999_999_996_591_265_594_148,
-    -0.333_333_333_333_311_110_369_124,
+/// atan(t) = t + t^3 P(t^2) for t in [0, 1]: P of degree 12, fitted (Lawson's weighted
+/// least squares on Chebyshev nodes) to the arctangent's absolute error, at most 6.7e-13
+/// (relative, 5.6e-12). A form factor sums four to eight such angles, each times a
+/// cosine, over 2 pi: it is off by at most 1e-12. That is far below what any test or
+/// figure asks (1e-6 of a form factor), and costs 13 multiply-adds, not the 19 of
+/// SLEEF's 1-ulp `atan2k` (`cargo bench --bench solve -- kernel`, AVX2: 21 to 19 ns per receiver). Highest
+/// coefficient first.
+const ATAN_COEFFICIENTS: [f64; 13] = [
+    -0.000_246_809_222_261_390_46,
+    0.002_029_686_738_592_939_6,
+    -0.007_844_553_157_704_715,
+    0.019_243_969_980_236_558,
+    -0.034_483_382_144_775_025,
+    0.049_853_448_162_388_195,
+    -0.063_341_544_793_162_76,
+    0.076_025_670_775_556_08,
+    -0.090_739_096_448_741_81,
+    0.111_089_653_571_552_05,
+    -0.142_855_479_273_716_58,
+    0.199_999_931_467_362_22,
+    -0.333_333_332_258_538_9,
 ];
 
 /// atan(t) for t in [0, 1]. The polynomial in t^2 by Estrin's scheme: pairs, then pairs
-/// of pairs, with t^4, t^8, ... computed alongside, six multiply-adds deep instead of
-/// Horner's eighteen: the kernel's loop waits on this chain more than it computes (AVX2
-/// on Zen 3: 35 to 31 ns per receiver, portable 116 to 75).
+/// of pairs, with t^4 and t^8 computed alongside, four multiply-adds deep instead of
+/// Horner's twelve: the kernel's loop waits on this chain more than it computes.
 #[inline(always)]
 fn atan01<A: Arith>(t: f64) -> f64 {
     // a[k] is the coefficient of x^k, x = t^2.
-    const C: [f64; 19] = ATAN_COEFFICIENTS;
-    let a = |k: usize| C[18 - k];
+    const C: [f64; 13] = ATAN_COEFFICIENTS;
+    let a = |k: usize| C[12 - k];
     let x = t * t;
     let x2 = x * x;
     let x4 = x2 * x2;
     let x8 = x4 * x4;
-    let x16 = x8 * x8;
     let q = |k: usize| A::fma(a(k + 1), x, a(k));
     let r0 = A::fma(q(2), x2, q(0));
     let r1 = A::fma(q(6), x2, q(4));
     let r2 = A::fma(q(10), x2, q(8));
-    let r3 = A::fma(q(14), x2, q(12));
-    let r4 = A::fma(a(18), x2, q(16));
     let s0 = A::fma(r1, x4, r0);
-    let s1 = A::fma(r3, x4, r2);
-    let v0 = A::fma(s1, x8, s0);
-    let u = A::fma(r4, x16, v0);
+    let s1 = A::fma(a(12), x4, r2);
+    let u = A::fma(s1, x8, s0);
     A::fma(u * x, t, t)
 }
 
@@ -329,7 +322,7 @@ fn row_avx2(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [f64; 
 #[target_feature(enable = "avx512f,avx2,fma")]
 fn row_avx512(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [f64; LANES]) {
     use std::arch::x86_64::*;
-    const C: [f64; 19] = ATAN_COEFFICIENTS;
+    const C: [f64; 13] = ATAN_COEFFICIENTS;
     // SAFETY: `x`, `y` and `out` are arrays of exactly 8 f64, what a 512-bit access reads.
     let (xv, yv) = unsafe { (_mm512_loadu_pd(x.as_ptr()), _mm512_loadu_pd(y.as_ptr())) };
     let zero = _mm512_setzero_pd();
@@ -431,8 +424,8 @@ mod tests {
         for k in 0..=10_000 {
             let t = f64::from(k) / 10_000.0;
             let err = (atan01::<Separate>(t) - t.atan()).abs();
-            assert!(err <= 4e-16, "{t}: {err:e}");
-            assert!((atan01::<Fused>(t) - t.atan()).abs() <= 4e-16);
+            assert!(err <= 6.8e-13, "{t}: {err:e}");
+            assert!((atan01::<Fused>(t) - t.atan()).abs() <= 6.8e-13);
         }
     }
 
@@ -457,7 +450,7 @@ mod tests {
                 for l in 0..LANES {
                     let p = origin + f.axis_x * x[l] + f.axis_y * y[l];
                     let want = point_to_polygon(p, normal, &corners, sn);
-                    let tol = 1e-9 * want.abs().max(1e-6);
+                    let tol = 1e-9 * want.abs() + 1e-12;
                     assert!((out[l] - want).abs() <= tol, "case {case} lane {l}: {} vs {want}", out[l]);
                     checked += usize::from(want > 0.0);
                 }
@@ -489,7 +482,7 @@ mod tests {
                 if let Some(poly) = &poly {
                     Kernel::detect().row(poly, &[x; LANES], &[y; LANES], &mut out);
                 }
-                let tol = 1e-9 * want.abs().max(1e-6);
+                let tol = 1e-9 * want.abs() + 1e-12;
                 assert!((out[0] - want).abs() <= tol, "case {case}: {} vs {want}", out[0]);
                 checked += usize::from(want > 0.0);
             }
