@@ -170,8 +170,8 @@ impl Arith for Separate {
 /// (relative, 5.6e-12). A form factor sums four to eight such angles, each times a
 /// cosine, over 2 pi: it is off by at most 1e-12. That is far below what any test or
 /// figure asks (1e-6 of a form factor), and costs 13 multiply-adds, not the 19 of
-/// SLEEF's 1-ulp `atan2k` (`cargo bench --bench solve -- kernel`, AVX2: 21 to 19 ns per receiver). Highest
-/// coefficient first.
+/// SLEEF's 1-ulp `atan2k` (`cargo bench --bench solve -- kernel`, AVX2: 21 to 19 ns per
+/// receiver). Highest coefficient first.
 const ATAN_COEFFICIENTS: [f64; 13] = [
     -0.000_246_809_222_261_390_46,
     0.002_029_686_738_592_939_6,

@@ -32,7 +32,8 @@
 //!   scenes of many patches holding several elements each, shots are received at the
 //!   centres of each patch's quarters only, each standing for the elements of its
 //!   quarter; but the patches next to the shooter, whose light varies too steeply
-//!   across a quarter, on their elements (`COARSE_NEAR`).
+//!   across a quarter, on their elements (`COARSE_NEAR`). Their rows see the shooter's
+//!   blocks whole from nearer (`COARSE_SHOT_NEAR`).
 //!
 //! The solve stops when the unshot power is at most `threshold` x the emitted power,
 //! after `max_shots`, or when cancelled.
