@@ -167,7 +167,7 @@ impl Arith for Separate {
 
 /// atan(t) = t + t^3 P(t^2) for t in [0, 1]: P of degree 12, fitted (Lawson's weighted
 /// least squares on Chebyshev nodes) to the arctangent's absolute error, at most 6.7e-13
-/// (relative, 5.6e-12). A form factor sums four to eight such angles, each times a
+/// (relative, 5.6e-12). A form factor sums three to eight such angles, each times a
 /// cosine, over 2 pi: it is off by at most 1e-12. That is far below what any test or
 /// figure asks (1e-6 of a form factor), and costs 13 multiply-adds, not the 19 of
 /// SLEEF's 1-ulp `atan2k` (`cargo bench --bench solve -- kernel`, AVX2: 21 to 19 ns per
@@ -189,8 +189,8 @@ const ATAN_COEFFICIENTS: [f64; 13] = [
 ];
 
 /// atan(t) for t in [0, 1]. The polynomial in t^2 by Estrin's scheme: pairs, then pairs
-/// of pairs, with t^4 and t^8 computed alongside, four multiply-adds deep instead of
-/// Horner's twelve: the kernel's loop waits on this chain more than it computes.
+/// of pairs, with t^4 and t^8 computed alongside: six operations deep instead of
+/// Horner's fourteen (the kernel's loop waits on this chain more than it computes).
 #[inline(always)]
 fn atan01<A: Arith>(t: f64) -> f64 {
     // a[k] is the coefficient of x^k, x = t^2.

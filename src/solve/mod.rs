@@ -32,8 +32,8 @@
 //!   scenes of many patches holding several elements each, shots are received at the
 //!   centres of each patch's quarters only, each standing for the elements of its
 //!   quarter; but the patches next to the shooter, whose light varies too steeply
-//!   across a quarter, on their elements (`COARSE_NEAR`). Their rows see the shooter's
-//!   blocks whole from nearer (`COARSE_SHOT_NEAR`).
+//!   across a quarter, on their elements (`COARSE_NEAR`). Every receiver of a coarse
+//!   shot sees the shooter's blocks whole from nearer (`COARSE_SHOT_NEAR`).
 //!
 //! The solve stops when the unshot power is at most `threshold` x the emitted power,
 //! after `max_shots`, or when cancelled.
@@ -240,15 +240,16 @@ const MAX_LEVEL: usize = 4;
 /// closed-form test of blocks, `every_element_near_a_shooter_...`, went from 2.7e-4 to
 /// 4.7e-4.)
 const NEAR: f64 = 1.6;
-/// `NEAR` in coarse shots (`COARSE_BELOW`): what is left to shoot is a small, smooth
-/// remainder, and a row's refinement of the shooter's light into blocks costs as much as
-/// in the first shots (the 2k slot room: 6.6% fewer instructions; its surfaces' means,
-/// and those of 19 layouts of about 2k elements and of the 10k to 100k rooms, move by at
-/// most 0.07 points).
+/// `NEAR` in coarse shots (`COARSE_BELOW`), for all their receivers (those of the patches
+/// next to the shooter too). What a block shot whole gets wrong is a share of the light
+/// it sends, and coarse shots send the last 2% of the light; a row's refinement costs as
+/// much as in the first shots. The 2k slot room: 6.6% fewer instructions. Its surfaces'
+/// means, and those of 19 layouts of about 2k elements and of the 10k, 30k and 100k
+/// rooms, move by at most 0.07 points.
 const COARSE_SHOT_NEAR: f64 = 1.0;
 /// A block of several elements whose uncovered part (`contact`) its convex cut leaves
 /// more than this share of out shoots whole, and counts `SCATTERED_SIZE` times its size
-/// for `NEAR`.
+/// for `Shooter::near`.
 const SCATTERED: f64 = 0.1;
 const SCATTERED_SIZE: f64 = 2.0;
 /// A tile at least this many times its diagonal from the shooter, or from a block of it,
@@ -492,8 +493,8 @@ struct Receiving {
     levels: usize,
     /// The shooter's blocks as polygons in its frame, and per block of the prepared
     /// levels where its polygon is (`BEHIND`: wholly behind the surface's plane;
-    /// `NO_POLYGON`: never refined to for this surface: its parent is at least `NEAR`
-    /// times its size away from the whole surface). (Kept from shot to shot: no
+    /// `NO_POLYGON`: never refined to for this surface: its parent is at least
+    /// `Shooter::near` times its size away from the whole surface). (Kept from shot to shot: no
     /// allocation once grown.)
     polygons: Vec<Polygon>,
     polygon_of: Vec<u16>,
@@ -543,8 +544,8 @@ struct Block {
     power: DVec3,
     /// The visibility target (stratum) its rays go to.
     stratum: u8,
-    /// Its level, its box and longest edge (a row at least `NEAR` times that away sees
-    /// it whole), and its blocks at the next level (none for a single element).
+    /// Its level, its box and longest edge (a row at least `Shooter::near` times that
+    /// away sees it whole), and its blocks at the next level (none for a single element).
     level: u8,
     bounds: Aabb,
     size: f64,
@@ -638,7 +639,7 @@ impl Shooter {
         Some(weights)
     }
 
-    /// The coarsest level whose blocks are at most 1/NEAR of `distance` (the finest
+    /// The coarsest level whose blocks are at most 1/`near` of `distance` (the finest
     /// level if none is), among the first `levels`.
     fn level_for(&self, distance: f64, levels: usize) -> usize {
         (0..levels).find(|&l| self.near * self.level_size[l] <= distance).unwrap_or(levels - 1)
@@ -1081,7 +1082,7 @@ impl<'m> Solver<'m> {
                             contact::Uncovered::Whole => {}
                         }
                     }
-                    // A block of several elements, shot whole from rows at least `NEAR` of
+                    // A block of several elements, shot whole from rows at least `near` of
                     // its sizes away, sends its light from where its light is: moved by its
                     // light's centroid. To first order in the form factor's variation over
                     // the block, that is the light of its elements one by one (the light of
@@ -2328,7 +2329,7 @@ impl ShotContext<'_> {
                             }
                         } else {
                             // The tile's interpolated blocks, then depth first from its other
-                            // blocks (or the whole patch's children): a block at least NEAR
+                            // blocks (or the whole patch's children): a block at least `near`
                             // times its size from the row shoots whole, a nearer one as its
                             // children (prepared for this surface: it is nearer still to it).
                             let stratum_of =
@@ -2508,7 +2509,7 @@ impl ShotContext<'_> {
     }
 
     /// For a tile too near the shooter to see it whole: its blocks (refined from the whole
-    /// patch while the tile is nearer than `NEAR` times their size) sorted into those at
+    /// patch while the tile is nearer than `near` times their size) sorted into those at
     /// least `FAR_TILE` diagonals from the tile, whose form factors it interpolates, and
     /// the rest, which each row refines as its own distance asks. Returns how many of
     /// each; `None` where the tile is too small, the shooter not wholly in front of the
