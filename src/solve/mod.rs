@@ -494,8 +494,8 @@ struct Receiving {
     /// The shooter's blocks as polygons in its frame, and per block of the prepared
     /// levels where its polygon is (`BEHIND`: wholly behind the surface's plane;
     /// `NO_POLYGON`: never refined to for this surface: its parent is at least
-    /// `Shooter::near` times its size away from the whole surface). (Kept from shot to shot: no
-    /// allocation once grown.)
+    /// `Shooter::near` times its size away from the whole surface). (Kept from shot to
+    /// shot: no allocation once grown.)
     polygons: Vec<Polygon>,
     polygon_of: Vec<u16>,
     /// The surfaces that may block its rays, and their shadows on its plane.
