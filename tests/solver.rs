@@ -1083,7 +1083,6 @@ fn a_floor_around_a_box_keeps_its_light_wherever_its_elements_edges_fall() {
     }
 }
 
-/// Surface `name`'s mean radiosity (red) in `scene` solved.
 /// The red radiosity of element (i, j) of a script's first surface (its floor), solved
 /// with the script's own settings.
 fn floor_element(script: &str, i: u32, j: u32) -> f64 {
@@ -1093,6 +1092,7 @@ fn floor_element(script: &str, i: u32, j: u32) -> f64 {
     solution.receiver_radiosity[mesh.surfaces[0].receiver(i, j)].x
 }
 
+/// Surface `name`'s mean radiosity (red) in `scene` solved.
 fn face_mean(scene: &Scene, name: &str) -> f64 {
     let mesh = Mesh::new(scene);
     let solution = Solver::new(scene, &mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new());
