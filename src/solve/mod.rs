@@ -2775,16 +2775,17 @@ impl ShotContext<'_> {
         cache: &mut Option<u32>,
     ) {
         let shooter = self.shooter;
+        // The same for every receiver of the tile.
+        let samples = shooter.sample_count;
+        let w = visibility::equal_weights(samples);
+        let weights = if shooter.weights[..samples].iter().sum::<f64>() > 0.0 { &shooter.weights } else { &w };
+        let offsets = self.origin_offsets(sm);
         for (r, vr) in vis.iter_mut().enumerate().take(tile.nrow as usize) {
             for c in 0..tile.ncol as usize {
                 let (i, j) = (tile.col0 + c as u32, tile.row0 + r as u32);
                 let v = if sm.has_elements {
-                    let k = shooter.sample_count;
-                    let w = visibility::equal_weights(k);
-                    let weights = if shooter.weights[..k].iter().sum::<f64>() > 0.0 { &shooter.weights } else { &w };
-                    let offsets = self.origin_offsets(sm);
                     let (s, t) = (sm.ray_s(i), sm.ray_t(j));
-                    (0..k)
+                    (0..samples)
                         .map(|q| {
                             let origin = sm.shape.point(s + offsets[q].0, t + offsets[q].1);
                             let (target, weight) = (&targets[q..q + 1], &weights[q..q + 1]);
