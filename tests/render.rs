@@ -57,15 +57,13 @@ fn png_and_ppm_of_one_render_decode_to_the_same_pixels() {
     assert_eq!(from_ppm, image);
 
     let png = encode_png(&image).unwrap();
-    let decoded = image::load_from_memory_with_format(&png, image::ImageFormat::Png).unwrap().to_rgb8();
-    assert_eq!(decoded.dimensions(), (40, 30));
-    let from_png: Vec<[u8; 3]> = decoded.pixels().map(|p| p.0).collect();
-    assert_eq!(from_png, from_ppm.pixels);
+    let decoded = render::decode_png(&png).unwrap();
+    assert_eq!((decoded.width, decoded.height), (40, 30));
+    assert_eq!(decoded.pixels, from_ppm.pixels);
 
     // Frames' faster PNG: the same pixels.
     let fast = render::encode_png_fast(&image).unwrap();
-    let decoded = image::load_from_memory_with_format(&fast, image::ImageFormat::Png).unwrap().to_rgb8();
-    assert_eq!(decoded.pixels().map(|p| p.0).collect::<Vec<_>>(), image.pixels);
+    assert_eq!(render::decode_png(&fast).unwrap().pixels, image.pixels);
 }
 
 /// Howell's B-3: the form factor from a point to a parallel a x b rectangle at distance c,

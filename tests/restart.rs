@@ -49,8 +49,8 @@ async fn kill_9_and_restart_loses_nothing() {
     // The job finished before the crash still has its images.
     let png = client().get(format!("{}/v1/jobs/{done}/image.png", node.base)).send().await.unwrap();
     assert_eq!(png.status(), 200);
-    let img = image::load_from_memory(&png.bytes().await.unwrap()).unwrap();
-    assert_eq!((img.width(), img.height()), (101, 101));
+    let img = gnrad::render::decode_png(&png.bytes().await.unwrap()).unwrap();
+    assert_eq!((img.width, img.height), (101, 101));
     let ids = all_ids(&node.base).await;
     assert_eq!(ids.iter().collect::<HashSet<_>>().len(), ids.len(), "no duplicates");
     assert_eq!(ids.len(), 5);

@@ -138,13 +138,13 @@ async fn cornell_job_runs_to_success_with_frames_and_images() {
     // The final image, both formats, at the camera's size (512 x 512), the same pixels.
     let png = server.client.get(server.url(done["links"]["image_png"].as_str().unwrap())).send().await.unwrap();
     assert_eq!(png.headers()[CONTENT_TYPE], "image/png");
-    let png = image::load_from_memory(&png.bytes().await.unwrap()).unwrap().to_rgb8();
-    assert_eq!(png.dimensions(), (512, 512));
+    let png = gnrad::render::decode_png(&png.bytes().await.unwrap()).unwrap();
+    assert_eq!((png.width, png.height), (512, 512));
     let ppm = server.client.get(server.url(done["links"]["image_ppm"].as_str().unwrap())).send().await.unwrap();
     let ppm = gnrad::render::read_ppm(&ppm.bytes().await.unwrap()).unwrap();
     assert_eq!((ppm.width, ppm.height), (512, 512));
-    assert_eq!(ppm.pixels.iter().flatten().copied().collect::<Vec<u8>>(), png.as_raw().clone());
-    assert!(png.as_raw().iter().any(|v| *v > 0), "the image is not black");
+    assert_eq!(ppm.pixels, png.pixels);
+    assert!(png.pixels.iter().flatten().any(|v| *v > 0), "the image is not black");
 
     // Intermediate frames every 50 shots, each fetchable.
     let frames = done["frames"].as_array().unwrap();
@@ -154,8 +154,8 @@ async fn cornell_job_runs_to_success_with_frames_and_images() {
     for f in frames.iter().take(2) {
         let r = server.client.get(server.url(f["png"].as_str().unwrap())).send().await.unwrap();
         assert_eq!(r.status(), StatusCode::OK);
-        let img = image::load_from_memory(&r.bytes().await.unwrap()).unwrap();
-        assert_eq!((img.width(), img.height()), (512, 512));
+        let img = gnrad::render::decode_png(&r.bytes().await.unwrap()).unwrap();
+        assert_eq!((img.width, img.height), (512, 512));
         let r = server.client.get(server.url(f["ppm"].as_str().unwrap())).send().await.unwrap();
         assert_eq!(gnrad::render::read_ppm(&r.bytes().await.unwrap()).unwrap().width, 512);
     }

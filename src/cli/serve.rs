@@ -84,13 +84,20 @@ impl ServeArgs {
 }
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,tower_http=info".into()),
-        )
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    // RUST_LOG as `LEVEL` or `TARGET=LEVEL` directives, comma-separated.
+    let filter = match std::env::var("RUST_LOG") {
+        Ok(directives) => directives.parse().unwrap_or_else(|e| {
+            eprintln!("gnrad: RUST_LOG={directives:?} is not a log filter ({e}); logging at info");
+            default_log_filter()
+        }),
+        Err(_) => default_log_filter(),
+    };
+    let format = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()));
+    tracing_subscriber::registry().with(format).with(filter).init();
     let config = args.config()?;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async {
@@ -100,4 +107,8 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         service::serve(listener, config, service::shutdown_signal()).await
     })?;
     Ok(ExitCode::SUCCESS)
+}
+
+fn default_log_filter() -> tracing_subscriber::filter::Targets {
+    tracing_subscriber::filter::Targets::new().with_default(tracing::Level::INFO)
 }

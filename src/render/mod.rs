@@ -24,7 +24,8 @@ pub use camera::PinholeCamera;
 pub use frames::{frame_name, FrameObserver};
 pub use plan::ViewPlan;
 pub use raster::{
-    encode_png, encode_png_fast, read_ppm, write_frame, write_image, write_ppm, Format, Image, ImageError, PpmError,
+    decode_png, encode_png, encode_png_fast, read_ppm, write_frame, write_image, write_ppm, Format, Image, ImageError,
+    PpmError,
 };
 pub use shading::{Shading, Tap};
 

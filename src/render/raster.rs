@@ -1,9 +1,8 @@
 //! 8-bit RGB images and their files: binary PPM (P6), written and read by gnrad itself,
-//! and PNG, encoded by the `image` crate. The format follows the output name's extension.
+//! and PNG, encoded and decoded by the `png` crate. The format follows the output name's
+//! extension.
 
 use std::io::Write;
-
-use image::ImageEncoder as _;
 
 /// An 8-bit sRGB image, rows top to bottom, `pixels.len() == width * height`.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -62,7 +61,7 @@ pub enum ImageError {
     #[error("the image has {got} pixels, not {width} x {height}")]
     BadPixelCount { width: u32, height: u32, got: usize },
     #[error("PNG encoding failed: {0}")]
-    Png(#[from] image::ImageError),
+    Png(#[from] png::EncodingError),
     #[error(transparent)]
     Io(#[from] std::io::Error),
 }
@@ -95,32 +94,41 @@ pub fn write_ppm(image: &Image, mut out: impl Write) -> Result<(), ImageError> {
 
 /// Encodes a PNG (8-bit RGB).
 pub fn encode_png(image: &Image) -> Result<Vec<u8>, ImageError> {
-    use image::codecs::png::{CompressionType, FilterType};
-    encode_png_with(image, CompressionType::default(), FilterType::default())
+    encode_png_with(image, png::Compression::Balanced, png::Filter::Adaptive)
 }
 
 /// Encodes a PNG (8-bit RGB) favouring speed: fast deflate and the `Up` filter, about
 /// 40% faster than [`encode_png`] for files about 20% larger. For intermediate frames,
 /// which are encoded while the solve runs.
 pub fn encode_png_fast(image: &Image) -> Result<Vec<u8>, ImageError> {
-    use image::codecs::png::{CompressionType, FilterType};
-    encode_png_with(image, CompressionType::Fast, FilterType::Up)
+    encode_png_with(image, png::Compression::Fast, png::Filter::Up)
 }
 
-fn encode_png_with(
-    image: &Image,
-    compression: image::codecs::png::CompressionType,
-    filter: image::codecs::png::FilterType,
-) -> Result<Vec<u8>, ImageError> {
+fn encode_png_with(image: &Image, compression: png::Compression, filter: png::Filter) -> Result<Vec<u8>, ImageError> {
     let raster = image.raster()?;
-    let mut png = Vec::new();
-    image::codecs::png::PngEncoder::new_with_quality(&mut png, compression, filter).write_image(
-        &raster,
-        image.width,
-        image.height,
-        image::ExtendedColorType::Rgb8,
-    )?;
-    Ok(png)
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, image.width, image.height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(compression);
+    encoder.set_filter(filter);
+    encoder.write_header()?.write_image_data(&raster)?;
+    Ok(out)
+}
+
+/// Decodes an 8-bit RGB PNG, the kind [`encode_png`] writes; other PNG kinds are refused.
+pub fn decode_png(bytes: &[u8]) -> Result<Image, String> {
+    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().map_err(|e| e.to_string())?;
+    let (color, depth) = reader.output_color_type();
+    if (color, depth) != (png::ColorType::Rgb, png::BitDepth::Eight) {
+        return Err(format!("a {color:?} PNG of depth {depth:?}, not 8-bit RGB"));
+    }
+    let size = reader.output_buffer_size().ok_or("the PNG is too large")?;
+    let mut raster = vec![0; size];
+    let frame = reader.next_frame(&mut raster).map_err(|e| e.to_string())?;
+    raster.truncate(frame.buffer_size());
+    let pixels = raster.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    Ok(Image { width: frame.width, height: frame.height, pixels })
 }
 
 /// Writes `image` in `format`.

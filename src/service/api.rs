@@ -470,11 +470,9 @@ async fn frame(
 use axum::http::HeaderName;
 
 fn png_to_ppm(png: &[u8]) -> Result<Vec<u8>, String> {
-    let decoded =
-        image::load_from_memory_with_format(png, image::ImageFormat::Png).map_err(|e| e.to_string())?.to_rgb8();
-    let (width, height) = decoded.dimensions();
-    let mut out = format!("P6\n{width} {height}\n255\n").into_bytes();
-    out.extend_from_slice(decoded.as_raw());
+    let image = crate::render::decode_png(png)?;
+    let mut out = Vec::new();
+    crate::render::write_ppm(&image, &mut out).map_err(|e| e.to_string())?;
     Ok(out)
 }
 
