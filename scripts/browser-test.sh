@@ -7,11 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 
-if ! command -v chromium >/dev/null 2>&1; then
-    apt-get update
-    DEBIAN_FRONTEND=noninteractive apt-get install -y chromium
-fi
-(cd tests/browser && npm ci --no-audit --no-fund --loglevel=error)
+bash scripts/test-tools.sh chromium playwright curl
 cargo build --locked --release --bin gnrad
 
 artefacts=$root/target/browser

@@ -5,9 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! command -v schemathesis >/dev/null 2>&1; then
-    python3 -m pip install --quiet --disable-pip-version-check "schemathesis==4.32.5"
-fi
+bash scripts/test-tools.sh schemathesis curl >&2
 cargo build --locked --release --bin gnrad
 
 port=18765
@@ -17,7 +15,6 @@ data=$(mktemp -d)
 ./target/release/gnrad serve --addr "127.0.0.1:$port" --token "$token" --max-patches 5000 --data "$data" >"$log" 2>&1 &
 server=$!
 trap 'kill $server 2>/dev/null || true; rm -rf "$log" "$data"' EXIT
-command -v curl >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq curl; } >&2
 ready=
 for _ in $(seq 1 300); do
     curl -fsS "http://127.0.0.1:$port/healthz" >/dev/null 2>&1 && { ready=1; break; }

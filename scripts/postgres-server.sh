@@ -14,8 +14,7 @@ server_bin() {
 }
 bin=$(server_bin)
 if [ -z "$bin" ]; then
-    export DEBIAN_FRONTEND=noninteractive
-    (apt-get update -qq && apt-get install -y -qq postgresql) >&2
+    bash "$(dirname "$0")/test-tools.sh" postgres >&2
     bin=$(server_bin)
 fi
 
