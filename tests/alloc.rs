@@ -6,8 +6,10 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+mod common;
+
+use common::solve::{bench_scene, scene};
 use gnrad::mesh::Mesh;
-use gnrad::scene::{Limits, Scene};
 use gnrad::solve::Solver;
 
 /// The system allocator, counting allocations (and reallocations).
@@ -48,8 +50,7 @@ const WARM_UP_SHOTS: usize = 100;
 fn shots_allocate_nothing_once_the_buffers_have_grown() {
     // The 2k Gems room: elements, covers (the blocks on the floor), plain patches (the
     // light), and coarse shots at the end, on two threads as the service solves.
-    let src = std::fs::read_to_string("benches/scenes/gems-room-2k-e4.gn").expect("run from the crate root");
-    let scene = Scene::from_script(&src, &Limits::default()).expect("a valid benchmark scene");
+    let scene = scene(&bench_scene("gems-room-2k-e4.gn"));
     let mesh = Mesh::new(&scene);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("a thread pool");
     let per_shot = pool.install(|| {

@@ -2,42 +2,32 @@
 //! limits counting elements, the mesh's element numbering, element-resolution images and
 //! frames, and (ignored: minutes) the 30k room against the plain solve.
 
+mod common;
+
+use common::solve::{base_with_line, bench_scene, cornell, errors, mesh_and_solve, scene, solve, Receivers, BASE};
 use glam::DVec3;
-use gnrad::gn::LineIndex;
 use gnrad::mesh::Mesh;
 use gnrad::render::{self, FrameObserver, Renderer};
 use gnrad::scene::{Limits, Scene};
 use gnrad::solve::{Cancel, SolveConfig, Solver};
 
-const BASE: &str = "\
-gn_material white radiosity reflect 0.5 0.5 0.5
-gn_material lamp radiosity reflect 0 0 0 emission 1 1 1
-gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 2 2 elements 3 4 material white
-gn_model light recsurface {{0 1 0} {1 1 0} {0 1 1}} material lamp
-gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0
-gn_render cam
-";
-
-fn scene(src: &str) -> Scene {
-    Scene::from_script(src, &Limits::default()).unwrap_or_else(|e| panic!("{e:?}"))
+/// `BASE` with its floor's patches split into 3 x 4 elements: 2 x 2 x 12 elements and the
+/// light, 49 in all.
+fn base() -> String {
+    let floor = "subdivide 2 2 material white";
+    assert!(BASE.contains(floor));
+    BASE.replace(floor, "subdivide 2 2 elements 3 4 material white")
 }
 
-/// The first error for `src`: (line, column, message, help).
+/// The first error refusing `src`: (line, column, message, help).
 fn error(src: &str, limits: &Limits) -> (usize, usize, String, Option<String>) {
-    let errors = Scene::from_script(src, limits).expect_err("the script should be refused");
-    let d = &errors[0];
-    let at = LineIndex::new(src).line_col(d.span.start);
-    (at.line, at.column, d.message.clone(), d.help.clone())
-}
-
-fn with_line(n: usize, text: &str) -> String {
-    BASE.lines().enumerate().map(|(i, l)| if i + 1 == n { text } else { l }).collect::<Vec<_>>().join("\n") + "\n"
+    errors(src, limits).swap_remove(0)
 }
 
 #[test]
 fn elements_parse_in_every_form_and_count() {
     for form in ["elements 3 4", "elements {3 4}", "-elements 3 4"] {
-        let src = with_line(
+        let src = base_with_line(
             3,
             &format!("gn_model floor recsurface {{{{0 0 0}} {{0 0 1}} {{1 0 0}}}} subdivide 2 2 {form} material white"),
         );
@@ -48,11 +38,11 @@ fn elements_parse_in_every_form_and_count() {
         assert_eq!(s.element_count(), 2 * 2 * 12 + 1);
         assert!(!s.surfaces[0].vertex_receivers);
     }
-    let s = scene(&BASE.replace("elements 3 4", "elements 3 4 receivers vertices"));
+    let s = scene(&base().replace("elements 3 4", "elements 3 4 receivers vertices"));
     assert!(s.surfaces[0].vertex_receivers);
-    let s = scene(&BASE.replace("gn_render cam", "gn_render cam overshoot 1.3"));
+    let s = scene(&base().replace("gn_render cam", "gn_render cam overshoot 1.3"));
     assert_eq!(s.solve.relaxation, 1.3);
-    assert_eq!(scene(BASE).solve.relaxation, 1.0);
+    assert_eq!(scene(&base()).solve.relaxation, 1.0);
 }
 
 #[test]
@@ -60,19 +50,19 @@ fn element_errors_point_at_the_option() {
     let limits = Limits::default();
     // (script, line, the text the error must start at, message)
     let cases: &[(String, usize, &str, &str)] = &[
-        (BASE.replace("elements 3 4", "elements 0 4"), 3, "0 4", "elements must be at least 1 1"),
-        (BASE.replace("elements 3 4", "elements 3"), 3, "material", "expected a whole number, found `material`"),
-        (BASE.replace("elements 3 4", "elements 3 x"), 3, "x", "expected a whole number, found `x`"),
-        (BASE.replace("elements 3 4", "elements 3 4 receivers corners"), 3, "corners", "unknown receivers `corners`"),
+        (base().replace("elements 3 4", "elements 0 4"), 3, "0 4", "elements must be at least 1 1"),
+        (base().replace("elements 3 4", "elements 3"), 3, "material", "expected a whole number, found `material`"),
+        (base().replace("elements 3 4", "elements 3 x"), 3, "x", "expected a whole number, found `x`"),
+        (base().replace("elements 3 4", "elements 3 4 receivers corners"), 3, "corners", "unknown receivers `corners`"),
         (
-            BASE.replace("subdivide 2 2 elements 3 4", "subdivide 2 2 receivers vertices"),
+            base().replace("subdivide 2 2 elements 3 4", "subdivide 2 2 receivers vertices"),
             3,
             "vertices",
             "`receivers` applies to elements",
         ),
-        (BASE.replace("elements 3 4", "elements 1 300000000"), 3, "1 300000000", "subdivide x elements is at most"),
-        (BASE.replace("gn_render cam", "gn_render cam overshoot 2.5"), 6, "2.5", "overshoot is a factor"),
-        (BASE.replace("gn_render cam", "gn_render cam overshoot 0.5"), 6, "0.5", "overshoot is a factor"),
+        (base().replace("elements 3 4", "elements 1 300000000"), 3, "1 300000000", "subdivide x elements is at most"),
+        (base().replace("gn_render cam", "gn_render cam overshoot 2.5"), 6, "2.5", "overshoot is a factor"),
+        (base().replace("gn_render cam", "gn_render cam overshoot 0.5"), 6, "0.5", "overshoot is a factor"),
     ];
     for (src, line, at, message) in cases {
         let (l, c, m, _) = error(src, &limits);
@@ -81,9 +71,9 @@ fn element_errors_point_at_the_option() {
         let column = text.rfind(at).unwrap() + 1;
         assert_eq!((l, c), (*line, column), "{message:?} at {l}:{c}");
     }
-    let (_, _, _, help) = error(&BASE.replace("elements 3 4", "elements 3 4 receivers vertice"), &limits);
+    let (_, _, _, help) = error(&base().replace("elements 3 4", "elements 3 4 receivers vertice"), &limits);
     assert_eq!(help.as_deref(), Some("did you mean `vertices`?"));
-    let (_, _, _, help) = error(&BASE.replace("elements 3 4", "element 3 4"), &limits);
+    let (_, _, _, help) = error(&base().replace("elements 3 4", "element 3 4"), &limits);
     assert_eq!(help.as_deref(), Some("did you mean `elements`?"));
 }
 
@@ -92,45 +82,44 @@ fn the_patch_limit_counts_elements_before_anything_is_allocated() {
     // 2 x 2 patches of 3 x 4 elements and the light: 49 elements, 5 patches. The floor
     // alone passes a limit of 40.
     let limits = Limits { max_patches: 40, ..Limits::default() };
-    let (line, column, message, help) = error(BASE, &limits);
-    let floor = BASE.lines().nth(2).unwrap();
+    let (line, column, message, help) = error(&base(), &limits);
+    let floor = base().lines().nth(2).unwrap().to_string();
     assert_eq!((line, column), (3, floor.find("3 4").unwrap() + 1), "the error points at `elements`");
     assert!(message.contains("49 elements (5 patches), over the limit of 40"), "{message}");
     assert!(help.is_some_and(|h| h.contains("counts elements")));
-    assert!(Scene::from_script(BASE, &Limits { max_patches: 49, ..Limits::default() }).is_ok());
+    assert!(Scene::from_script(&base(), &Limits { max_patches: 49, ..Limits::default() }).is_ok());
     // A hostile split is refused at once (no allocation: this would be 10^14 elements).
     let start = std::time::Instant::now();
-    let (_, _, message, _) = error(&BASE.replace("elements 3 4", "elements 10000000 10000000"), &Limits::default());
+    let (_, _, message, _) = error(&base().replace("elements 3 4", "elements 10000000 10000000"), &Limits::default());
     assert!(message.contains("at most") || message.contains("over the limit"), "{message}");
     assert!(start.elapsed().as_secs_f64() < 1.0);
-    let (_, _, message, _) = error(&BASE.replace("elements 3 4", "elements 1000 1000"), &Limits::default());
+    let (_, _, message, _) = error(&base().replace("elements 3 4", "elements 1000 1000"), &Limits::default());
     assert!(message.contains("over the limit of 1000000"), "{message}");
 }
 
 #[test]
 fn the_mesh_numbers_elements_patch_by_patch_and_receivers_by_rows() {
-    for vertices in [false, true] {
-        let src =
-            if vertices { BASE.replace("elements 3 4", "elements 3 4 receivers vertices") } else { BASE.to_string() };
-        let s = scene(&src);
+    for kind in [Receivers::Centres, Receivers::Vertices] {
+        let s = scene(&base().replace("elements 3 4", &kind.elements([3, 4])));
         let mesh = Mesh::new(&s);
         let sm = &mesh.surfaces[0];
-        assert_eq!(sm.element_grid(), (6, 8));
-        assert_eq!(mesh.element_count(), 49);
-        assert_eq!(sm.receiver_grid(), if vertices { (7, 9) } else { (6, 8) });
-        assert_eq!(mesh.receiver_count(), sm.receiver_count() + 1);
+        assert_eq!(sm.element_grid(), (6, 8), "{kind:?}");
+        assert_eq!(mesh.element_count(), 49, "{kind:?}");
+        let vertices = kind == Receivers::Vertices;
+        assert_eq!(sm.receiver_grid(), if vertices { (7, 9) } else { (6, 8) }, "{kind:?}");
+        assert_eq!(mesh.receiver_count(), sm.receiver_count() + 1, "{kind:?}");
         let mut seen = vec![false; sm.element_count()];
         for j in 0..8 {
             for i in 0..6 {
                 let e = sm.element(i, j);
                 let (pi, pj) = (i / 3, j / 4);
                 let first = sm.patch_first_element((pj * 2 + pi) as usize);
-                assert!((first..first + 12).contains(&e), "element ({i}, {j}) in patch ({pi}, {pj})");
-                assert!(!seen[e]);
+                assert!((first..first + 12).contains(&e), "{kind:?}: element ({i}, {j}) in patch ({pi}, {pj})");
+                assert!(!seen[e], "{kind:?}: element ({i}, {j}) numbered twice");
                 seen[e] = true;
                 // The element's centre lies in it.
                 let (s, t) = ((f64::from(i) + 0.5) / 6.0, (f64::from(j) + 0.5) / 8.0);
-                assert_eq!(sm.element_at(s, t), (i, j));
+                assert_eq!(sm.element_at(s, t), (i, j), "{kind:?}");
             }
         }
         // Receivers inside the surface, on its edges moved just inside.
@@ -138,19 +127,21 @@ fn the_mesh_numbers_elements_patch_by_patch_and_receivers_by_rows() {
         for j in 0..rows {
             for i in 0..cols {
                 let (s, t) = (sm.receiver_s(i), sm.receiver_t(j));
-                assert!(s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0);
+                assert!(s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0, "{kind:?}: receiver ({i}, {j}) at ({s}, {t})");
             }
         }
     }
 }
 
-/// A lit floor with a sharp shadow, flat or Gouraud.
-fn shadowed(shade: &str, receivers: &str) -> Scene {
+/// A lit floor of 2 x 2 patches of 8 x 8 elements with a sharp shadow, flat or Gouraud,
+/// received as `kind` says.
+fn shadowed(shade: &str, kind: Receivers) -> Scene {
+    let elements = kind.elements([8, 8]);
     scene(&format!(
         "gn_material floor radiosity reflect 0.6 0.6 0.6 shade {shade}\n\
          gn_material black radiosity reflect 0 0 0\n\
          gn_material lamp radiosity reflect 0 0 0 emission 5 5 5\n\
-         gn_model floor recsurface {{{{0 0 0}} {{0 0 1}} {{1 0 0}}}} subdivide 2 2 elements 8 8 receivers {receivers} material floor\n\
+         gn_model floor recsurface {{{{0 0 0}} {{0 0 1}} {{1 0 0}}}} subdivide 2 2 {elements} material floor\n\
          gn_model plate recsurface {{{{0.3 0.5 -1}} {{0.3 0.5 2}} {{2 0.5 -1}}}} material black\n\
          gn_model lamp recsurface {{{{0.45 1 0.45}} {{0.55 1 0.45}} {{0.45 1 0.55}}}} material lamp\n\
          gn_camera cam eye 0.5 2 0.5 lookat 0.5 0 0.5 up 0 0 1 fov 40 size 64 64 samples 1 iteration 1\n\
@@ -162,11 +153,10 @@ fn shadowed(shade: &str, receivers: &str) -> Scene {
 fn images_show_element_resolution() {
     // Patch resolution is 2 x 2 on the floor; per receiver, 16 x 16 elements: the image
     // of the receiver values has far more distinct shades than the per-patch image.
-    for receivers in ["centres", "vertices"] {
+    for kind in [Receivers::Centres, Receivers::Vertices] {
         for shade in ["flat", "gouraud"] {
-            let s = shadowed(shade, receivers);
-            let mesh = Mesh::new(&s);
-            let solution = Solver::new(&s, &mesh).run(&SolveConfig::from_scene(&s), &mut (), &Cancel::new());
+            let s = shadowed(shade, kind);
+            let (mesh, solution) = mesh_and_solve(&s);
             let renderer = Renderer::new(&s, &mesh);
             let coarse = renderer.render(&solution.radiosity, None);
             let fine = renderer.render(&solution.receiver_radiosity, None);
@@ -177,14 +167,14 @@ fn images_show_element_resolution() {
                 v.len()
             };
             let (c, f) = (distinct(&coarse), distinct(&fine));
-            assert!(f >= 2 * c, "{receivers} {shade}: {c} shades per patch, {f} per receiver");
+            assert!(f >= 2 * c, "{kind:?} {shade}: {c} shades per patch, {f} per receiver");
         }
     }
 }
 
 #[test]
 fn flat_shows_elements_and_gouraud_interpolates_element_vertices() {
-    let s = shadowed("flat", "centres");
+    let s = shadowed("flat", Receivers::Centres);
     let mesh = Mesh::new(&s);
     let sm = &mesh.surfaces[0];
     let values: Vec<DVec3> = (0..mesh.receiver_count()).map(|k| DVec3::splat(k as f64)).collect();
@@ -199,7 +189,7 @@ fn flat_shows_elements_and_gouraud_interpolates_element_vertices() {
         }
     }
     // Vertex receivers: Gouraud takes the receivers' values at the element vertices.
-    let s = shadowed("gouraud", "vertices");
+    let s = shadowed("gouraud", Receivers::Vertices);
     let mesh = Mesh::new(&s);
     let sm = &mesh.surfaces[0];
     let values: Vec<DVec3> = (0..mesh.receiver_count()).map(|k| DVec3::splat((k * k) as f64)).collect();
@@ -214,7 +204,7 @@ fn flat_shows_elements_and_gouraud_interpolates_element_vertices() {
 
 #[test]
 fn iteration_frames_show_elements_as_they_come() {
-    let mut s = shadowed("gouraud", "centres");
+    let mut s = shadowed("gouraud", Receivers::Centres);
     s.solve.max_shots = Some(3);
     let mesh = Mesh::new(&s);
     let renderer = Renderer::new(&s, &mesh);
@@ -232,8 +222,7 @@ fn iteration_frames_show_elements_as_they_come() {
 fn surfaces_with_and_without_elements_mix() {
     // The Cornell box with elements on some walls only: the solve converges and its
     // plain walls match a fully plain solve closely.
-    let src = std::fs::read_to_string("scenes/cornell.gn").unwrap().replace("set walls 16", "set walls 4");
-    let mut plain = scene(&src);
+    let mut plain = scene(&cornell(4));
     plain.solve.threshold = 1e-3;
     let mut mixed = plain.clone();
     for (k, surface) in mixed.surfaces.iter_mut().enumerate() {
@@ -242,9 +231,7 @@ fn surfaces_with_and_without_elements_mix() {
         }
     }
     assert!(mixed.surfaces.iter().any(|s| s.elements.is_some()) && mixed.surfaces.iter().any(|s| s.elements.is_none()));
-    let (pm, mm) = (Mesh::new(&plain), Mesh::new(&mixed));
-    let a = Solver::new(&plain, &pm).run(&SolveConfig::from_scene(&plain), &mut (), &Cancel::new());
-    let b = Solver::new(&mixed, &mm).run(&SolveConfig::from_scene(&mixed), &mut (), &Cancel::new());
+    let ((pm, a), (mm, b)) = (mesh_and_solve(&plain), mesh_and_solve(&mixed));
     let mean = |mesh: &Mesh, r: &[DVec3]| -> f64 {
         (0..mesh.patch_count()).map(|p| mesh.patch_area[p] * r[p].element_sum()).sum::<f64>()
             / mesh.patch_area.iter().sum::<f64>()
@@ -255,7 +242,7 @@ fn surfaces_with_and_without_elements_mix() {
 }
 
 /// Per surface, the area-weighted mean radiosity (mean of R, G, B).
-fn surface_means(scene: &Scene, mesh: &Mesh, radiosity: &[DVec3]) -> Vec<(String, f64)> {
+fn named_surface_means(scene: &Scene, mesh: &Mesh, radiosity: &[DVec3]) -> Vec<(String, f64)> {
     let mean = |k: usize| mesh.surface_mean(k, radiosity).element_sum() / 3.0;
     scene.surfaces.iter().enumerate().map(|(k, s)| (s.name.clone(), mean(k))).collect()
 }
@@ -263,7 +250,7 @@ fn surface_means(scene: &Scene, mesh: &Mesh, radiosity: &[DVec3]) -> Vec<(String
 #[test]
 #[ignore = "minutes: the plain 30k solve; run with --ignored (also `cargo bench --bench gems -- agreement`)"]
 fn the_30k_room_with_elements_agrees_with_the_plain_solve_at_the_same_resolution() {
-    let src = std::fs::read_to_string("benches/scenes/gems-room-30k-e8.gn").unwrap();
+    let src = bench_scene("gems-room-30k-e8.gn");
     let limits = Limits { max_patches: 1_000_000, ..Limits::default() };
     let with = Scene::from_script(&src, &limits).unwrap();
     let mut plain = with.clone();
@@ -274,10 +261,9 @@ fn the_30k_room_with_elements_agrees_with_the_plain_solve_at_the_same_resolution
     }
     let (mw, mp) = (Mesh::new(&with), Mesh::new(&plain));
     assert_eq!(mw.element_count(), mp.patch_count());
-    let a = Solver::new(&with, &mw).run(&SolveConfig::from_scene(&with), &mut (), &Cancel::new());
-    let b = Solver::new(&plain, &mp).run(&SolveConfig::from_scene(&plain), &mut (), &Cancel::new());
+    let (a, b) = (solve(&with, &mw), solve(&plain, &mp));
     for ((name, x), (_, y)) in
-        surface_means(&with, &mw, &a.radiosity).iter().zip(surface_means(&plain, &mp, &b.radiosity))
+        named_surface_means(&with, &mw, &a.radiosity).iter().zip(named_surface_means(&plain, &mp, &b.radiosity))
     {
         if y > 0.0 {
             println!("{name:12} elements {x:.5} plain {y:.5} {:+.2}%", 100.0 * (x - y) / y);

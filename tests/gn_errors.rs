@@ -1,18 +1,11 @@
 //! Every kind of script error, data-driven: the script, where the error must point (line
 //! and column, 1-based) and words its message must contain.
 
+mod common;
+
+use common::solve::{base_with_line, errors, BASE};
 use gnrad::gn::LineIndex;
 use gnrad::scene::{Limits, Scene};
-
-/// A valid scene; cases replace or add lines.
-const BASE: &str = "\
-gn_material white radiosity reflect 0.5 0.5 0.5
-gn_material lamp radiosity reflect 0 0 0 emission 1 1 1
-gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 2 2 material white
-gn_model light recsurface {{0 1 0} {1 1 0} {0 1 1}} material lamp
-gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0
-gn_render cam
-";
 
 struct Case {
     name: &'static str,
@@ -23,11 +16,6 @@ struct Case {
     help: Option<&'static str>,
 }
 
-/// BASE with line `n` (1-based) replaced by `text`.
-fn replace(n: usize, text: &str) -> String {
-    BASE.lines().enumerate().map(|(i, l)| if i + 1 == n { text } else { l }).collect::<Vec<_>>().join("\n") + "\n"
-}
-
 fn case(name: &'static str, script: String, line: usize, column: usize, message: &'static str) -> Case {
     Case { name, script, line, column, message, help: None }
 }
@@ -36,87 +24,87 @@ fn cases() -> Vec<Case> {
     let mut v = vec![
         Case {
             help: Some("did you mean `gn_model`?"),
-            ..case("unknown command", replace(3, "gn_modle floor"), 3, 1, "unknown command `gn_modle`")
+            ..case("unknown command", base_with_line(3, "gn_modle floor"), 3, 1, "unknown command `gn_modle`")
         },
         Case {
             help: Some("did you mean `reflect`?"),
             ..case(
                 "unknown option",
-                replace(1, "gn_material white radiosity reflct 0.5 0.5 0.5"),
+                base_with_line(1, "gn_material white radiosity reflct 0.5 0.5 0.5"),
                 1,
                 29,
                 "unknown option `reflct`",
             )
         },
-        case("missing option", replace(1, "gn_material white radiosity"), 1, 13, "needs the option `reflect"),
+        case("missing option", base_with_line(1, "gn_material white radiosity"), 1, 13, "needs the option `reflect"),
         case(
             "repeated option",
-            replace(5, "gn_camera cam eye 0 0 -2 lookat 0 0 0 eye 1 1 1"),
+            base_with_line(5, "gn_camera cam eye 0 0 -2 lookat 0 0 0 eye 1 1 1"),
             5,
             39,
             "option `eye` given twice",
         ),
         case(
             "wrong arity: too few numbers",
-            replace(1, "gn_material white radiosity reflect 0.5 0.5"),
+            base_with_line(1, "gn_material white radiosity reflect 0.5 0.5"),
             1,
             44,
             "expects 3 numbers (R G B), found only 2",
         ),
         case(
             "wrong arity: list too long",
-            replace(1, "gn_material white radiosity reflect {0.5 0.5 0.5 0.5}"),
+            base_with_line(1, "gn_material white radiosity reflect {0.5 0.5 0.5 0.5}"),
             1,
             37,
             "found a list of 4",
         ),
-        case("wrong arity: set", replace(1, "set x"), 1, 6, "`set` expects a value"),
-        case("wrong arity: extra word after set", replace(1, "set x 1 2"), 1, 9, "unexpected word `2`"),
+        case("wrong arity: set", base_with_line(1, "set x"), 1, 6, "`set` expects a value"),
+        case("wrong arity: extra word after set", base_with_line(1, "set x 1 2"), 1, 9, "unexpected word `2`"),
         case(
             "not a number",
-            replace(1, "gn_material white radiosity reflect 0.5 abc 0.5"),
+            base_with_line(1, "gn_material white radiosity reflect 0.5 abc 0.5"),
             1,
             41,
             "expected a number, found `abc`",
         ),
         case(
             "not a number inside a brace list",
-            replace(3, "gn_model floor recsurface {{0 0 0} {0 x 1} {1 0 0}} subdivide 2 2 material white"),
+            base_with_line(3, "gn_model floor recsurface {{0 0 0} {0 x 1} {1 0 0}} subdivide 2 2 material white"),
             3,
             39,
             "expected a number, found `x`",
         ),
         case(
             "not a whole number",
-            replace(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 2.5 2 material white"),
+            base_with_line(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 2.5 2 material white"),
             3,
             63,
             "expected a whole number, found `2.5`",
         ),
         case(
             "negative count",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 shadows -1"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 shadows -1"),
             5,
             55,
             "whole number >= 0",
         ),
         case(
             "unbalanced braces",
-            replace(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0} subdivide 2 2 material white"),
+            base_with_line(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0} subdivide 2 2 material white"),
             3,
             27,
             "unclosed `{`",
         ),
         case(
             "unbalanced quotes",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 output \"x.png"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 output \"x.png"),
             5,
             54,
             "unclosed `\"`",
         ),
         case(
             "extra characters after close-brace",
-            replace(1, "gn_material white radiosity reflect {0.5 0.5 0.5}x"),
+            base_with_line(1, "gn_material white radiosity reflect {0.5 0.5 0.5}x"),
             1,
             50,
             "extra characters after close-brace",
@@ -125,30 +113,30 @@ fn cases() -> Vec<Case> {
             help: Some("did you mean `white`?"),
             ..case(
                 "undefined material",
-                replace(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} material whte"),
+                base_with_line(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} material whte"),
                 3,
                 62,
                 "undefined material `whte`",
             )
         },
-        case("undefined camera", replace(6, "gn_render camera2"), 6, 11, "undefined camera `camera2`"),
+        case("undefined camera", base_with_line(6, "gn_render camera2"), 6, 11, "undefined camera `camera2`"),
         case(
             "undefined variable",
-            replace(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide $n 2 material white"),
+            base_with_line(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide $n 2 material white"),
             3,
             63,
             "undefined variable `n`",
         ),
         case(
             "duplicate material",
-            replace(2, "gn_material white radiosity reflect 0 0 0 emission 1 1 1"),
+            base_with_line(2, "gn_material white radiosity reflect 0 0 0 emission 1 1 1"),
             2,
             13,
             "material `white` is defined twice",
         ),
         case(
             "duplicate surface",
-            replace(4, "gn_model floor recsurface {{0 1 0} {1 1 0} {0 1 1}} material lamp"),
+            base_with_line(4, "gn_model floor recsurface {{0 1 0} {1 1 0} {0 1 1}} material lamp"),
             4,
             10,
             "surface `floor` is defined twice",
@@ -163,164 +151,177 @@ fn cases() -> Vec<Case> {
         case("second gn_render", format!("{BASE}gn_render cam\n"), 7, 1, "a scene has one `gn_render`"),
         case(
             "reflect out of range",
-            replace(1, "gn_material white radiosity reflect 0.5 1.0 0.5"),
+            base_with_line(1, "gn_material white radiosity reflect 0.5 1.0 0.5"),
             1,
             37,
             "reflect must be in [0, 1)",
         ),
         case(
             "emission out of range",
-            replace(2, "gn_material lamp radiosity reflect 0 0 0 emission 1 -1 1"),
+            base_with_line(2, "gn_material lamp radiosity reflect 0 0 0 emission 1 -1 1"),
             2,
             51,
             "emission must be >= 0",
         ),
         case(
             "shadows out of range",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 shadows 5"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 shadows 5"),
             5,
             55,
             "0 to 4",
         ),
         case(
             "fov out of range",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 fov 180"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 fov 180"),
             5,
             51,
             "fov must be between 0 and 180",
         ),
         case(
             "zero subdivision",
-            replace(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 0 2 material white"),
+            base_with_line(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 0 2 material white"),
             3,
             63,
             "subdivide must be at least 1 1",
         ),
-        case("threshold out of range", replace(6, "gn_render cam threshold 0"), 6, 25, "threshold is a fraction"),
+        case(
+            "threshold out of range",
+            base_with_line(6, "gn_render cam threshold 0"),
+            6,
+            25,
+            "threshold is a fraction",
+        ),
         case(
             "non-finite number",
-            replace(5, "gn_camera cam eye 0.5 inf -2 lookat 0.5 0.5 0"),
+            base_with_line(5, "gn_camera cam eye 0.5 inf -2 lookat 0.5 0.5 0"),
             5,
             23,
             "`inf` is not a finite number",
         ),
         case(
             "non-finite number: nan",
-            replace(1, "gn_material white radiosity reflect NaN 0.5 0.5"),
+            base_with_line(1, "gn_material white radiosity reflect NaN 0.5 0.5"),
             1,
             37,
             "not a finite number",
         ),
         case(
             "non-finite number: overflow",
-            replace(5, "gn_camera cam eye 0.5 1e999 -2 lookat 0.5 0.5 0"),
+            base_with_line(5, "gn_camera cam eye 0.5 1e999 -2 lookat 0.5 0.5 0"),
             5,
             23,
             "not a finite number",
         ),
         case(
             "degenerate surface: collinear",
-            replace(3, "gn_model floor recsurface {{0 0 0} {1 1 1} {2 2 2}} material white"),
+            base_with_line(3, "gn_model floor recsurface {{0 0 0} {1 1 1} {2 2 2}} material white"),
             3,
             27,
             "collinear",
         ),
         case(
             "degenerate surface: coincident",
-            replace(3, "gn_model floor recsurface {{0 0 0} {0 0 0} {1 0 0}} material white"),
+            base_with_line(3, "gn_model floor recsurface {{0 0 0} {0 0 0} {1 0 0}} material white"),
             3,
             27,
             "coincide",
         ),
-        case("no emitter", replace(2, "gn_material lamp radiosity reflect 0 0 0"), 6, 1, "no surface emits light"),
-        case("no gn_render", replace(6, ""), 7, 1, "no `gn_render`"),
+        case(
+            "no emitter",
+            base_with_line(2, "gn_material lamp radiosity reflect 0 0 0"),
+            6,
+            1,
+            "no surface emits light",
+        ),
+        case("no gn_render", base_with_line(6, ""), 7, 1, "no `gn_render`"),
         case(
             "unknown geometry",
-            replace(3, "gn_model floor sphere 1 material white"),
+            base_with_line(3, "gn_model floor sphere 1 material white"),
             3,
             16,
             "unknown geometry `sphere`",
         ),
         case(
             "unknown lighting model",
-            replace(1, "gn_material white phong reflect 0.5 0.5 0.5"),
+            base_with_line(1, "gn_material white phong reflect 0.5 0.5 0.5"),
             1,
             19,
             "unknown lighting model `phong`",
         ),
         case(
             "unknown shading",
-            replace(1, "gn_material white radiosity reflect 0.5 0.5 0.5 shade phong"),
+            base_with_line(1, "gn_material white radiosity reflect 0.5 0.5 0.5 shade phong"),
             1,
             55,
             "unknown shading `phong`",
         ),
         case(
             "lookat and view both",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 view 0 0 1"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 view 0 0 1"),
             5,
             52,
             "not both",
         ),
         case(
             "up parallel to view",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 up 0 0 1"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 up 0 0 1"),
             5,
             50,
             "up is parallel",
         ),
         case(
             "output is a label, not a path",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 output ../../etc/x.png"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 output ../../etc/x.png"),
             5,
             54,
             "not a valid image label",
         ),
         case(
             "output of unknown type",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 output x.jpg"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 output x.jpg"),
             5,
             54,
             "unknown image type",
         ),
         case(
             "command substitution",
-            replace(1, "gn_material white radiosity reflect [foo] 0.5 0.5"),
+            base_with_line(1, "gn_material white radiosity reflect [foo] 0.5 0.5"),
             1,
             37,
             "command substitution",
         ),
         case(
             "patch limit",
-            replace(3, "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 100000 100000 material white"),
+            base_with_line(
+                3,
+                "gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 100000 100000 material white",
+            ),
             3,
             63,
             "over the limit of 1000000",
         ),
         case(
             "image size limit",
-            replace(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 size 100000 100000"),
+            base_with_line(5, "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0 size 100000 100000"),
             5,
             52,
             "over the limit",
         ),
     ];
     // Options after a missing value: the error is at the end of the command.
-    v.push(case("option without a value", replace(6, "gn_render cam threshold"), 6, 24, "option `threshold` expects"));
+    v.push(case(
+        "option without a value",
+        base_with_line(6, "gn_render cam threshold"),
+        6,
+        24,
+        "option `threshold` expects",
+    ));
     v
 }
 
+/// The errors refusing `script` within the default limits.
 fn errors_of(script: &str) -> Vec<(usize, usize, String, Option<String>)> {
-    let errors = Scene::from_script(script, &Limits::default()).expect_err("the script must be refused");
-    let lines = LineIndex::new(script);
-    errors
-        .iter()
-        .map(|e| {
-            let at = lines.line_col(e.span.start);
-            assert!(e.span.start <= script.len() && e.span.end <= script.len(), "span outside the script: {e:?}");
-            (at.line, at.column, e.message.clone(), e.help.clone())
-        })
-        .collect()
+    errors(script, &Limits::default())
 }
 
 #[test]
@@ -350,7 +351,7 @@ fn every_error_kind_names_its_line_column_and_problem() {
 #[test]
 fn several_errors_are_reported_at_once() {
     let script =
-        replace(1, "gn_material white radiosity reflect 0.5 2 0.5").replace("material lamp\n", "material lmp\n");
+        base_with_line(1, "gn_material white radiosity reflect 0.5 2 0.5").replace("material lamp\n", "material lmp\n");
     let errors = errors_of(&script);
     assert_eq!(errors.len(), 2, "{errors:?}");
     assert_eq!(errors[0].0, 1);
@@ -359,14 +360,14 @@ fn several_errors_are_reported_at_once() {
 
 #[test]
 fn a_broken_material_does_not_cascade_into_undefined_errors() {
-    let script = replace(1, "gn_material white radiosity reflect 0.5 0.5 oops");
+    let script = base_with_line(1, "gn_material white radiosity reflect 0.5 0.5 oops");
     let errors = errors_of(&script);
     assert_eq!(errors.len(), 1, "{errors:?}");
 }
 
 #[test]
 fn rendered_errors_have_file_line_column_source_and_caret() {
-    let script = replace(1, "gn_material white radiosity reflct 0.5 0.5 0.5");
+    let script = base_with_line(1, "gn_material white radiosity reflct 0.5 0.5 0.5");
     let errors = Scene::from_script(&script, &Limits::default()).unwrap_err();
     let text = LineIndex::new(&script).render("room.gn", &errors[0]);
     let lines: Vec<&str> = text.lines().collect();

@@ -1,6 +1,9 @@
 //! Property test: arbitrary text and mutated scenes never panic the parser or the
 //! validator, and always give either a scene or errors with positions inside the input.
 
+mod common;
+
+use common::solve::shipped_scene;
 use gnrad::gn::LineIndex;
 use gnrad::scene::{Limits, Scene};
 
@@ -126,7 +129,7 @@ fn random_characters_never_panic() {
 #[test]
 fn mutated_scenes_never_panic() {
     let limits = Limits { max_patches: 20_000, ..Limits::default() };
-    let base = std::fs::read_to_string("scenes/cornell.gn").unwrap();
+    let base = shipped_scene("cornell.gn");
     let mut rng = Rng(0xdead_beef_cafe_f00d);
     for _ in 0..1500 {
         let mut src: Vec<char> = base.chars().collect();

@@ -1,22 +1,16 @@
 //! What Gn scripts may say, and that equivalent spellings mean the same scene.
 
-use gnrad::scene::{Limits, Scene, Shade};
+mod common;
 
-fn scene(src: &str) -> Scene {
-    match Scene::from_script(src, &Limits::default()) {
-        Ok(s) => s,
-        Err(e) => panic!("script refused: {e:?}"),
-    }
+use common::solve::{load, scene, shipped_scenes, BASE};
+use gnrad::scene::Shade;
+
+/// `BASE` with its floor as 2 x 3 patches, so that a swapped pair of counts shows.
+fn room() -> String {
+    let floor = "subdivide 2 2 material white";
+    assert!(BASE.contains(floor));
+    BASE.replace(floor, "subdivide 2 3 material white")
 }
-
-const ROOM: &str = "\
-gn_material white radiosity reflect 0.5 0.5 0.5
-gn_material lamp radiosity reflect 0 0 0 emission 1 1 1
-gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 2 3 material white
-gn_model light recsurface {{0 1 0} {1 1 0} {0 1 1}} material lamp
-gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0
-gn_render cam
-";
 
 #[test]
 fn dashes_braces_and_bare_numbers_are_equivalent() {
@@ -28,7 +22,7 @@ gn_model light recsurface 0 1 0  1 1 0  0 1 1 material lamp
 gn_camera cam -lookat {0.5 0.5 0} -eye {0.5 0.5 -2}
 gn_render cam
 ";
-    assert_eq!(scene(ROOM), scene(spelled));
+    assert_eq!(scene(&room()), scene(spelled));
 }
 
 #[test]
@@ -46,12 +40,12 @@ gn_render cam
 ";
     let s = scene(src);
     assert_eq!(s.surfaces[0].subdivide, [2, 23]);
-    assert_eq!(s.materials, scene(ROOM).materials);
+    assert_eq!(s.materials, scene(&room()).materials);
 }
 
 #[test]
 fn defaults_are_as_documented() {
-    let s = scene(ROOM);
+    let s = scene(&room());
     assert_eq!(s.materials[0].shade, Shade::Flat);
     assert_eq!(s.surfaces[1].subdivide, [1, 1]);
     let c = &s.camera;
@@ -67,7 +61,7 @@ fn defaults_are_as_documented() {
 
 #[test]
 fn camera_options_reach_the_scene() {
-    let src = ROOM.replace(
+    let src = room().replace(
         "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0",
         "gn_camera cam eye 0 0 0 view 0 0 2 up 0 2 0 fov 30 size 64 32 output a.ppm iteration 40 addambient shadows 1 samples 3 exposure 2",
     );
@@ -87,21 +81,17 @@ fn camera_options_reach_the_scene() {
 
 #[test]
 fn declarations_may_come_in_any_order() {
-    let reordered: String = ROOM.lines().rev().map(|l| format!("{l}\n")).collect();
-    let (a, b) = (scene(ROOM), scene(&reordered));
+    let reordered: String = room().lines().rev().map(|l| format!("{l}\n")).collect();
+    let (a, b) = (scene(&room()), scene(&reordered));
     assert_eq!(a.camera, b.camera);
     assert_eq!(a.patch_count(), b.patch_count());
 }
 
 #[test]
 fn the_shipped_scenes_are_valid() {
-    for entry in std::fs::read_dir("scenes").unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "gn") {
-            let src = std::fs::read_to_string(&path).unwrap();
-            if let Err(e) = Scene::from_script(&src, &Limits::default()) {
-                panic!("{}: {e:?}", path.display());
-            }
-        }
+    let paths = shipped_scenes();
+    assert!(!paths.is_empty(), "scenes/ holds scenes");
+    for path in paths {
+        load(&path);
     }
 }

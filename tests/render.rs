@@ -1,34 +1,14 @@
 //! Rendering: image files, the display mapping against a closed-form radiosity, every
 //! scene in `scenes/`, and intermediate frames.
 
-use std::path::{Path, PathBuf};
+mod common;
 
+use common::solve::{corner_parallel, load, scene, shipped_scene, shipped_scenes};
 use glam::DVec3;
 use gnrad::mesh::Mesh;
 use gnrad::render::frames::Frames;
 use gnrad::render::{self, display, encode_png, frame_name, read_ppm, write_ppm, FrameObserver, Image, Renderer};
-use gnrad::scene::{Limits, Scene};
 use gnrad::solve::{solve, Cancel, SolveConfig, Solver};
-
-fn scenes_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes")
-}
-
-/// Every `.gn` file in `scenes/`, sorted.
-fn scene_paths() -> Vec<PathBuf> {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(scenes_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "gn"))
-        .collect();
-    paths.sort();
-    paths
-}
-
-fn load(path: &Path) -> Scene {
-    let src = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    Scene::from_script(&src, &Limits::default()).unwrap_or_else(|e| panic!("{}: {e:?}", path.display()))
-}
 
 /// A small lit room with a block, Gouraud walls and a flat floor.
 const ROOM: &str = "\
@@ -44,7 +24,7 @@ gn_render cam threshold 0.01 maxshots 10
 
 #[test]
 fn png_and_ppm_of_one_render_decode_to_the_same_pixels() {
-    let scene = Scene::from_script(ROOM, &Limits::default()).unwrap();
+    let scene = scene(ROOM);
     let mesh = Mesh::new(&scene);
     let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
     let image = render::render(&scene, &mesh, &solution.radiosity, None);
@@ -68,22 +48,14 @@ fn png_and_ppm_of_one_render_decode_to_the_same_pixels() {
     assert_eq!(decoded.pixels().map(|p| p.0).collect::<Vec<_>>(), image.pixels);
 }
 
-/// Howell's B-3: the form factor from a point to a parallel a x b rectangle at distance c,
-/// the point facing one corner.
-fn corner_form_factor(a: f64, b: f64, c: f64) -> f64 {
-    let (x, y) = (a / c, b / c);
-    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
-    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * std::f64::consts::PI)
-}
-
 #[test]
 fn twopatch_centre_pixel_shows_the_closed_form_radiosity() {
-    let scene = load(&scenes_dir().join("twopatch.gn"));
+    let scene = scene(&shipped_scene("twopatch.gn"));
     let mesh = Mesh::new(&scene);
     let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
     let image = render::render(&scene, &mesh, &solution.radiosity, None);
     // The unit emitter seen from the receiver's centre is four 0.5 x 0.5 corner rectangles.
-    let f = 4.0 * corner_form_factor(0.5, 0.5, 1.0);
+    let f = 4.0 * corner_parallel(0.5, 0.5, 1.0);
     // (Midpoint quadrature of cos^2 / (pi r^2) over the square agrees: 0.2394565.)
     assert!((f - 0.239_456_5).abs() < 1e-6, "F = {f}");
     let expected = 0.5 * f; // reflectance x emission x F
@@ -100,7 +72,7 @@ fn twopatch_centre_pixel_shows_the_closed_form_radiosity() {
 
 #[test]
 fn every_scene_parses_solves_and_renders() {
-    let paths = scene_paths();
+    let paths = shipped_scenes();
     assert!(paths.len() >= 15, "{} scenes", paths.len());
     for path in &paths {
         let mut scene = load(path);
@@ -118,7 +90,7 @@ fn every_scene_parses_solves_and_renders() {
 
 #[test]
 fn plan_rendered_frames_equal_ray_cast_frames_for_every_scene() {
-    let paths = scene_paths();
+    let paths = shipped_scenes();
     let (mut flat, mut gouraud) = (0, 0);
     for path in &paths {
         let mut scene = load(path);
@@ -146,7 +118,7 @@ fn plan_rendered_frames_equal_ray_cast_frames_for_every_scene() {
 
 #[test]
 fn intermediate_frames_come_every_iteration_shots() {
-    let scene = Scene::from_script(ROOM, &Limits::default()).unwrap();
+    let scene = scene(ROOM);
     let mesh = Mesh::new(&scene);
     let renderer = Renderer::new(&scene, &mesh);
     let mut frames: Vec<(u64, Image)> = Vec::new();
@@ -166,7 +138,7 @@ fn intermediate_frames_come_every_iteration_shots() {
 
 #[test]
 fn ambient_frames_are_brighter_early_on() {
-    let mut scene = Scene::from_script(ROOM, &Limits::default()).unwrap();
+    let mut scene = scene(ROOM);
     scene.camera.add_ambient = true;
     let mesh = Mesh::new(&scene);
     let renderer = Renderer::new(&scene, &mesh);
@@ -274,7 +246,7 @@ gn_model floor recsurface {{0 0 0} {1 0 0} {0 1 0}} subdivide 2 2 material m
 gn_camera top eye 0.5 0.5 1 lookat 0.5 0.5 0 fov 40 size 20 20 samples 1
 gn_render top
 ";
-    let scene = Scene::from_script(src, &Limits::default()).unwrap();
+    let scene = scene(src);
     let mesh = Mesh::new(&scene);
     let radiosity: Vec<DVec3> = (0..4).map(|p| DVec3::splat(0.1 + 0.2 * p as f64)).collect();
     let image = render::render(&scene, &mesh, &radiosity, None);
