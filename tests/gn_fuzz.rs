@@ -101,37 +101,36 @@ fn check(src: &str, limits: &Limits) {
     }
 }
 
-#[test]
-fn random_token_soup_never_panics() {
-    let limits = Limits::default();
-    let mut rng = Rng(0x2545_f491_4f6c_dd1d);
-    for _ in 0..3000 {
-        let n = rng.below(60);
-        let src: String = (0..n)
-            .map(|_| TOKENS[rng.below(TOKENS.len())])
-            .collect::<Vec<_>>()
-            .join(if rng.below(2) == 0 { " " } else { "" });
-        check(&src, &limits);
+/// Checks `runs` scripts made by `script` from a generator seeded with `seed`.
+fn fuzz(seed: u64, runs: usize, limits: &Limits, mut script: impl FnMut(&mut Rng) -> String) {
+    let mut rng = Rng(seed);
+    for _ in 0..runs {
+        check(&script(&mut rng), limits);
     }
 }
 
 #[test]
+fn random_token_soup_never_panics() {
+    fuzz(0x2545_f491_4f6c_dd1d, 3000, &Limits::default(), |rng| {
+        let n = rng.below(60);
+        let tokens: Vec<&str> = (0..n).map(|_| TOKENS[rng.below(TOKENS.len())]).collect();
+        tokens.join(if rng.below(2) == 0 { " " } else { "" })
+    });
+}
+
+#[test]
 fn random_characters_never_panic() {
-    let limits = Limits::default();
-    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
-    for _ in 0..3000 {
+    fuzz(0x9e37_79b9_7f4a_7c15, 3000, &Limits::default(), |rng| {
         let n = rng.below(200);
-        let src: String = (0..n).filter_map(|_| char::from_u32(rng.below(0x500) as u32)).collect();
-        check(&src, &limits);
-    }
+        (0..n).filter_map(|_| char::from_u32(rng.below(0x500) as u32)).collect()
+    });
 }
 
 #[test]
 fn mutated_scenes_never_panic() {
     let limits = Limits { max_patches: 20_000, ..Limits::default() };
     let base = shipped_scene("cornell.gn");
-    let mut rng = Rng(0xdead_beef_cafe_f00d);
-    for _ in 0..1500 {
+    fuzz(0xdead_beef_cafe_f00d, 1500, &limits, |rng| {
         let mut src: Vec<char> = base.chars().collect();
         for _ in 0..1 + rng.below(4) {
             let at = rng.below(src.len());
@@ -157,6 +156,6 @@ fn mutated_scenes_never_panic() {
                 break;
             }
         }
-        check(&src.into_iter().collect::<String>(), &limits);
-    }
+        src.into_iter().collect()
+    });
 }

@@ -10,7 +10,8 @@ use gnrad::render::frames::Frames;
 use gnrad::render::{self, display, encode_png, frame_name, read_ppm, write_ppm, FrameObserver, Image, Renderer};
 use gnrad::solve::{solve, Cancel, SolveConfig, Solver};
 
-/// A small lit room with a block, Gouraud walls and a flat floor.
+/// A small lit room: a flat floor and a Gouraud back wall under a lamp, frames every 3
+/// shots, 10 shots in all.
 const ROOM: &str = "\
 gn_material white radiosity reflect 0.7 0.7 0.7 shade gouraud
 gn_material floor radiosity reflect 0.5 0.4 0.3
@@ -58,8 +59,9 @@ fn twopatch_centre_pixel_shows_the_closed_form_radiosity() {
     let f = 4.0 * corner_parallel(0.5, 0.5, 1.0);
     // (Midpoint quadrature of cos^2 / (pi r^2) over the square agrees: 0.2394565.)
     assert!((f - 0.239_456_5).abs() < 1e-6, "F = {f}");
-    let expected = 0.5 * f; // reflectance x emission x F
-                            // The display mapping, written out: exposure 1, clamp, sRGB, round(255 x).
+    // Reflectance x emission x F.
+    let expected = 0.5 * f;
+    // The display mapping, written out: exposure 1, clamp, sRGB, round(255 x).
     let v = (expected * scene.camera.exposure).clamp(0.0, 1.0);
     let srgb = if v <= 0.0031308 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 };
     let code = (255.0 * srgb).round() as i32;
@@ -76,7 +78,7 @@ fn every_scene_parses_solves_and_renders() {
     assert!(paths.len() >= 15, "{} scenes", paths.len());
     for path in &paths {
         let mut scene = load(path);
-        // A few shots are enough to exercise the scene; the full solve is for release.
+        // A few shots exercise every step of a solve and of a render.
         scene.solve.max_shots = Some(scene.solve.max_shots.map_or(20, |m| m.min(20)));
         let mesh = Mesh::new(&scene);
         let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
@@ -138,27 +140,21 @@ fn intermediate_frames_come_every_iteration_shots() {
 
 #[test]
 fn ambient_frames_are_brighter_early_on() {
-    let mut scene = scene(ROOM);
-    scene.camera.add_ambient = true;
-    let mesh = Mesh::new(&scene);
-    let renderer = Renderer::new(&scene, &mesh);
-    let mut with = Vec::new();
-    Solver::new(&scene, &mesh).run(
-        &SolveConfig::from_scene(&scene),
-        &mut FrameObserver::new(&renderer, None, |_, image| with.push(image)),
-        &Cancel::new(),
-    );
-    let mut plain = scene.clone();
-    plain.camera.add_ambient = false;
-    let renderer = Renderer::new(&plain, &mesh);
-    let mut without = Vec::new();
-    Solver::new(&plain, &mesh).run(
-        &SolveConfig::from_scene(&plain),
-        &mut FrameObserver::new(&renderer, None, |_, image| without.push(image)),
-        &Cancel::new(),
-    );
+    let first_frame = |add_ambient: bool| {
+        let mut scene = scene(ROOM);
+        scene.camera.add_ambient = add_ambient;
+        let mesh = Mesh::new(&scene);
+        let renderer = Renderer::new(&scene, &mesh);
+        let mut frames = Vec::new();
+        Solver::new(&scene, &mesh).run(
+            &SolveConfig::from_scene(&scene),
+            &mut FrameObserver::new(&renderer, None, |_, image| frames.push(image)),
+            &Cancel::new(),
+        );
+        frames.swap_remove(0)
+    };
     let sum = |img: &Image| img.pixels.iter().flatten().map(|c| u64::from(*c)).sum::<u64>();
-    assert!(sum(&with[0]) > sum(&without[0]));
+    assert!(sum(&first_frame(true)) > sum(&first_frame(false)));
 }
 
 /// The command line: the output is written where `-o` says, frames go to `--frames` with

@@ -92,9 +92,12 @@ pub fn errors(src: &str, limits: &Limits) -> Vec<(usize, usize, String, Option<S
         .collect()
 }
 
-/// Solves `scene` with its own settings, on the calling thread's rayon pool.
+/// Solves `scene` with its own settings on a thread of the current rayon pool (the
+/// global one, called from a test's own thread), as the command line and the service
+/// run a solve: called from outside the pool, every step of every shot would be a cold
+/// hand-off to it.
 pub fn solve(scene: &Scene, mesh: &Mesh) -> Solution {
-    Solver::new(scene, mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new())
+    rayon::scope(|_| Solver::new(scene, mesh).run(&SolveConfig::from_scene(scene), &mut (), &Cancel::new()))
 }
 
 /// Meshes and solves `scene` with its own settings.

@@ -3,6 +3,8 @@
 //! that a box's edges cross. Each gets the light of the part of it that is free, seen
 //! from there, against closed forms or against the same scene finely meshed.
 
+use std::sync::OnceLock;
+
 use glam::DVec3;
 use gnrad::mesh::Mesh;
 use gnrad::scene::Scene;
@@ -181,17 +183,33 @@ fn vertex_receivers_under_a_boxs_edge_converge() {
     assert!(((v - c) / c).abs() < 0.03, "floor with vertex receivers {v}, with centres {c}");
 }
 
+/// Where the box's edges cross the floor's elements: beside their centres (x0 = 0.415,
+/// x1 = 0.71) and beyond them (x0 = 0.335, x1 = 0.585).
+const BOX_EDGES: [(f64, f64); 2] = [(0.415, 0.71), (0.335, 0.585)];
+
+/// The floor's, the west face's and the east face's means for each box of `BOX_EDGES`,
+/// on a floor of 8 x 8 elements and on one of 64 x 64: solved once for the two tests
+/// that read them.
+fn box_on_a_floor_means() -> &'static [[[f64; 3]; 2]; 2] {
+    static MEANS: OnceLock<[[[f64; 3]; 2]; 2]> = OnceLock::new();
+    MEANS.get_or_init(|| {
+        BOX_EDGES.map(|(x0, x1)| {
+            [8, 64].map(|floor| {
+                surface_means(&box_on_a_floor(x0, x1, floor, Receivers::Centres), ["floor", "box_west", "box_east"])
+            })
+        })
+    })
+}
+
 #[test]
 fn a_floor_around_a_box_keeps_its_light_wherever_its_elements_edges_fall() {
     // Floor elements across the box's edges take their form factors on their free parts
     // (beside the box, in front of the planes of the faces that light them), and those
     // around a corner of the box send the light of each arm of their L from that arm: a
-    // floor of 8 x 8 elements gets the light of one of 64 x 64 within 0.3%, for box edges
-    // that cross elements beside their centres (x0 = 0.415, x1 = 0.71) and beyond them
-    // (0.335, 0.585).
-    for (x0, x1) in [(0.415, 0.71), (0.335, 0.585)] {
-        let [c] = surface_means(&box_on_a_floor(x0, x1, 8, Receivers::Centres), ["floor"]);
-        let [f] = surface_means(&box_on_a_floor(x0, x1, 64, Receivers::Centres), ["floor"]);
+    // floor of 8 x 8 elements gets the light of one of 64 x 64 within 0.3%, wherever the
+    // box's edges cross its elements.
+    for ((x0, x1), [coarse, fine]) in BOX_EDGES.into_iter().zip(box_on_a_floor_means()) {
+        let (c, f) = (coarse[0], fine[0]);
         assert!(f > 0.0 && ((c - f) / f).abs() < 0.003, "box {x0}..{x1}: floor {c} on 8 x 8, {f} on 64 x 64");
     }
 }
@@ -203,11 +221,9 @@ fn a_box_face_gets_the_light_of_the_floor_beside_it_wherever_the_floor_elements_
     // under the box (x0 = 0.415, x1 = 0.71) or beside it (0.335): the floor's elements
     // send their light from their parts beside the box, so each face's light is the one
     // it gets on a floor of 64 x 64 elements, within 2.5%.
-    for (x0, x1) in [(0.415, 0.71), (0.335, 0.585)] {
-        let faces = ["box_west", "box_east"];
-        let coarse = surface_means(&box_on_a_floor(x0, x1, 8, Receivers::Centres), faces);
-        let fine = surface_means(&box_on_a_floor(x0, x1, 64, Receivers::Centres), faces);
-        for ((name, c), f) in faces.into_iter().zip(coarse).zip(fine) {
+    for ((x0, x1), [coarse, fine]) in BOX_EDGES.into_iter().zip(box_on_a_floor_means()) {
+        for (k, name) in [(1, "west"), (2, "east")] {
+            let (c, f) = (coarse[k], fine[k]);
             assert!(f > 0.0 && ((c - f) / f).abs() < 0.025, "box {x0}..{x1}, {name}: {c} on 8 x 8, {f} on 64 x 64");
         }
     }

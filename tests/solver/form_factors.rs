@@ -24,13 +24,17 @@ fn a_receiver_gets_the_closed_form_point_form_factor(kind: Receivers) {
 }
 receiver_kinds!(a_receiver_gets_the_closed_form_point_form_factor, [patches, centres, vertices]);
 
-/// Howell C-11: two directly opposed unit squares at distance 1 exchange F = 0.19982.
-/// The receiver's mean form factor, as 32 x 32 patches or as 4 x 4 patches of 8 x 8
-/// elements, must be within 0.5% of it.
+/// The mean form factor from the unit square `emitter` to the unit square on z = 0
+/// facing +z, received as 32 x 32 patches or as 4 x 4 patches of 8 x 8 elements.
+fn mean_to_unit_square(kind: Receivers, emitter: &str) -> f64 {
+    let src = pair_script(emitter, "{{0 0 0} {1 0 0} {0 1 0}}", &kind.mesh(32, 4, [8, 8]), 0, "");
+    shoot_emitter(&src).mean(kind)
+}
+
+/// Howell C-11: two directly opposed unit squares at distance 1 exchange F = 0.19982;
+/// the receiver's mean must be within 0.5% of it.
 fn opposed_unit_squares_tend_to_the_catalogue_value(kind: Receivers) {
-    let mesh = kind.mesh(32, 4, [8, 8]);
-    let src = pair_script("{{0 0 1} {0 1 1} {1 0 1}}", "{{0 0 0} {1 0 0} {0 1 0}}", &mesh, 0, "");
-    let mean = shoot_emitter(&src).mean(kind);
+    let mean = mean_to_unit_square(kind, "{{0 0 1} {0 1 1} {1 0 1}}");
     assert!((mean - 0.19982).abs() <= 0.005 * 0.19982, "{kind:?}: {mean}");
 }
 receiver_kinds!(opposed_unit_squares_tend_to_the_catalogue_value, [patches, centres, vertices]);
@@ -41,9 +45,7 @@ receiver_kinds!(opposed_unit_squares_tend_to_the_catalogue_value, [patches, cent
 /// shared edge take the limit from inside the receiver, not the zero of the emitter's
 /// plane.
 fn perpendicular_unit_squares_sharing_an_edge_tend_to_the_catalogue_value(kind: Receivers) {
-    let mesh = kind.mesh(32, 4, [8, 8]);
-    let src = pair_script("{{0 0 0} {0 1 0} {0 0 1}}", "{{0 0 0} {1 0 0} {0 1 0}}", &mesh, 0, "");
-    let mean = shoot_emitter(&src).mean(kind);
+    let mean = mean_to_unit_square(kind, "{{0 0 0} {0 1 0} {0 0 1}}");
     assert!((mean - 0.20004).abs() <= 0.01 * 0.20004, "{kind:?}: {mean}");
 }
 receiver_kinds!(perpendicular_unit_squares_sharing_an_edge_tend_to_the_catalogue_value, [patches, centres, vertices]);
