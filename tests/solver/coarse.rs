@@ -65,7 +65,7 @@ fn coarse_shots_leave_the_floor_under_a_block_dark() {
     // cover's edge crosses takes its light piece by piece of its free part, and its
     // elements share it by their free shares, so the elements wholly under a block (each
     // sees every shooter through the block) stay dark: at most 0.1% of the floor's mean.
-    let scene = closed_gems_room(true);
+    let scene = closed_gems_room(Receivers::Centres);
     let (mesh, solution) = mesh_and_solve(&scene);
     assert!(solution.stats.shots > 0 && has_coarse_shots(&mesh), "a room with coarse shots");
     // The blocks' footprints in (x, z), corners in order (benches/scenes/gems-room-2k-e4.gn).

@@ -134,7 +134,7 @@ fn reciprocity_holds_for_random_patch_pairs() {
 /// only and miss some of its light: within 1%.
 fn a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho(kind: Receivers) {
     let tolerance = if kind.has_elements() { 5e-4 } else { 0.01 };
-    let scene = closed_gems_room(kind.has_elements());
+    let scene = closed_gems_room(kind);
     let (mesh, solution) = mesh_and_solve(&scene);
     assert_eq!(solution.stats.stop, Stop::Converged);
     let total: f64 = (0..mesh.patch_count()).map(|p| solution.radiosity[p].x * mesh.patch_area[p]).sum();
@@ -142,7 +142,7 @@ fn a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho(kind: R
     let off = (total - expected).abs() / expected;
     assert!(off < tolerance, "{kind:?}: sum(A B) off by {:.4}%", 100.0 * off);
 }
-receiver_kinds!(a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho, [patches, centres]);
+receiver_kinds!(a_closed_room_with_two_blocks_keeps_its_light_at_e_over_one_minus_rho, [patches, centres, vertices]);
 
 /// A patch's radiosity is the mean of its elements' (an element's, with vertex
 /// receivers, the mean of its four vertices'), to 1e-12, after a shot with shadow rays

@@ -112,11 +112,11 @@ pub fn uniform_box(mesh: &str, threshold: f64) -> String {
 }
 
 /// The Graphics Gems room of the benchmarks (`gems-room-2k-e4.gn`: two blocks on the
-/// floor, 104 patches with elements, received at their centres) closed by a front wall,
-/// every surface of reflectance 0.5, the ceiling emitting 20 instead of the hanging lamp
-/// (whose unlit back would absorb what reaches it), solved to threshold 1e-4. Without
-/// `elements`, the same room in plain patches.
-pub fn closed_gems_room(elements: bool) -> Scene {
+/// floor, 104 patches with elements) closed by a front wall, every surface of
+/// reflectance 0.5, the ceiling emitting 20 instead of the hanging lamp (whose unlit
+/// back would absorb what reaches it), solved to threshold 1e-4; its surfaces' elements
+/// received as `kind` says, or as plain patches, the same room without its elements.
+pub fn closed_gems_room(kind: Receivers) -> Scene {
     let mut closed = String::new();
     for line in bench_scene("gems-room-2k-e4.gn").lines().filter(|l| !l.starts_with("gn_model light")) {
         let mut line = line.to_string();
@@ -127,20 +127,23 @@ pub fn closed_gems_room(elements: bool) -> Scene {
         if line.starts_with("gn_model ceiling") {
             line = line.replace("material grey", "material ceiling");
         }
-        if !elements {
-            for k in ["4 4", "5 5", "5 4", "4 5"] {
-                line = line.replace(&format!(" elements {k}"), "");
-            }
+        for [m, n] in [[4, 4], [5, 5], [5, 4], [4, 5]] {
+            let elements = format!(" elements {m} {n} ");
+            let options = kind.elements([m, n]);
+            line = line.replace(&elements, &if options.is_empty() { " ".to_string() } else { format!(" {options} ") });
         }
         closed += &line.replace("threshold 0.001", "threshold 0.0001");
         closed += "\n";
     }
-    let front = if elements { "subdivide 4 4 elements 4 4" } else { "subdivide 4 4" };
     closed += &format!(
         "gn_material ceiling radiosity reflect 0.5 0.5 0.5 emission 20 20 20\n\
-         gn_model front recsurface {{{{0 0 215}} {{0 221 215}} {{216 0 215}}}} {front} material grey\n"
+         gn_model front recsurface {{{{0 0 215}} {{0 221 215}} {{216 0 215}}}} subdivide 4 4 {} material grey\n",
+        kind.elements([4, 4])
     );
-    scene(&closed)
+    let scene = scene(&closed);
+    let with_elements = scene.surfaces.iter().filter(|s| s.elements.is_some()).count();
+    assert_eq!(with_elements, if kind.has_elements() { 18 } else { 0 }, "the closed room's surfaces as {kind:?}");
+    scene
 }
 
 /// The scene has coarse shots: at least 100 patches, 8 elements a patch on average.

@@ -9,15 +9,17 @@ use crate::common::solve::{floor_element, Receivers};
 use crate::receiver_kinds;
 use crate::scenes::{first_shot, pair_script, shoot_emitter};
 
+/// The receiving unit square on z = 0, facing +z.
+const RECEIVER: &str = "{{0 0 0} {1 0 0} {0 1 0}}";
+/// An emitting unit square 2 above it, facing it.
+const ABOVE: &str = "{{0 0 2} {0 1 2} {1 0 2}}";
+
 /// An opaque plate between two parallel plates leaves the receiver wholly dark, with 1
 /// to 4 shadow rays; without visibility tests the plate is ignored and the receiver
 /// gets the unblocked light.
 fn an_opaque_plate_between_two_plates_casts_a_full_shadow(kind: Receivers) {
-    let emitter = "{{0 0 2} {0 1 2} {1 0 2}}";
-    let receiver = "{{0 0 0} {1 0 0} {0 1 0}}";
     let plate = "gn_model plate recsurface {{-1 -1 1} {2 -1 1} {-1 2 1}} material black";
-    let shoot =
-        |shadows, extra| shoot_emitter(&pair_script(emitter, receiver, &kind.mesh(8, 2, [4, 4]), shadows, extra));
+    let shoot = |shadows, extra| shoot_emitter(&pair_script(ABOVE, RECEIVER, &kind.mesh(8, 2, [4, 4]), shadows, extra));
     for k in 1..=4 {
         let r = shoot(k, plate);
         r.at(kind);
@@ -33,11 +35,9 @@ receiver_kinds!(an_opaque_plate_between_two_plates_casts_a_full_shadow, [patches
 /// exchanged power crosses the midplane at x < 0.5, so the plate blocks half of it
 /// (within 5%) with 1 to 4 shadow rays.
 fn a_half_covering_plate_blocks_about_half(kind: Receivers) {
-    let emitter = "{{0 0 2} {0 1 2} {1 0 2}}";
-    let receiver = "{{0 0 0} {1 0 0} {0 1 0}}";
     let plate = "gn_model plate recsurface {{-1 -1 1} {0.5 -1 1} {-1 2 1}} material black";
     for k in 1..=4 {
-        let shoot = |extra| shoot_emitter(&pair_script(emitter, receiver, &kind.mesh(16, 4, [4, 4]), k, extra));
+        let shoot = |extra| shoot_emitter(&pair_script(ABOVE, RECEIVER, &kind.mesh(16, 4, [4, 4]), k, extra));
         let ratio = shoot(plate).mean(kind) / shoot("").mean(kind);
         assert!((ratio - 0.5).abs() < 0.05, "{kind:?} shadows {k}: ratio {ratio}");
     }
@@ -51,9 +51,8 @@ receiver_kinds!(a_half_covering_plate_blocks_about_half, [patches, centres, vert
 /// gets exactly what it gets with no visibility test.
 fn a_shooter_straddling_the_receiving_plane_is_not_shadowed_from_behind_it(kind: Receivers) {
     let emitter = "{{1.5 0 -0.6} {1.5 0 0.4} {1.5 1 -0.6}}";
-    let receiver = "{{0 0 0} {1 0 0} {0 1 0}}";
     let behind = "gn_model wall recsurface {{1.3 -1 -0.3} {1.3 2 -0.3} {1.3 -1 0.001}} material black";
-    let shoot = |shadows| first_shot(&pair_script(emitter, receiver, &kind.mesh(4, 4, [4, 4]), shadows, behind));
+    let shoot = |shadows| first_shot(&pair_script(emitter, RECEIVER, &kind.mesh(4, 4, [4, 4]), shadows, behind));
     let (open, rays) = (shoot(0), shoot(4));
     assert_eq!(open.mesh.surfaces[1].has_elements, kind.has_elements());
     assert!(open.receivers.iter().any(|b| b.x > 0.0), "{kind:?}: the receiver is lit");
@@ -69,10 +68,9 @@ fn an_element_partly_under_an_occluder_is_partly_lit() {
     // their uncovered fraction (0.4), not the 0 of their centre; the second column is
     // lit in full.
     let emitter = "{{-2 -2 3} {-2 3 3} {3 -2 3}}";
-    let receiver = "{{0 0 0} {1 0 0} {0 1 0}}";
     let plate = "gn_model plate recsurface {{-1 -1 0.01} {0.3 -1 0.01} {-1 2 0.01}} material black";
     let mesh = Receivers::Centres.mesh(1, 1, [2, 2]);
-    let shoot = |shadows: u32, extra: &str| shoot_emitter(&pair_script(emitter, receiver, &mesh, shadows, extra));
+    let shoot = |shadows: u32, extra: &str| shoot_emitter(&pair_script(emitter, RECEIVER, &mesh, shadows, extra));
     let (open, covered) = (shoot(0, ""), shoot(4, plate));
     let (open, covered) = (open.at(Receivers::Centres), covered.at(Receivers::Centres));
     for k in [0, 2] {
