@@ -20,7 +20,17 @@ fn case(name: &'static str, script: String, line: usize, column: usize, message:
     Case { name, script, line, column, message, help: None }
 }
 
+/// Every case, by kind of error.
 fn cases() -> Vec<Case> {
+    let mut v = syntax_cases();
+    v.extend(name_cases());
+    v.extend(value_cases());
+    v.extend(kind_and_limit_cases());
+    v
+}
+
+/// Commands, options, the number of values they take, numbers, braces and quotes.
+fn syntax_cases() -> Vec<Case> {
     let mut v = vec![
         Case {
             help: Some("did you mean `gn_model`?"),
@@ -109,6 +119,21 @@ fn cases() -> Vec<Case> {
             50,
             "extra characters after close-brace",
         ),
+    ];
+    // Options after a missing value: the error is at the end of the command.
+    v.push(case(
+        "option without a value",
+        base_with_line(6, "gn_render cam threshold"),
+        6,
+        24,
+        "option `threshold` expects",
+    ));
+    v
+}
+
+/// Names used but not defined, defined twice, and the one `gn_render`.
+fn name_cases() -> Vec<Case> {
+    vec![
         Case {
             help: Some("did you mean `white`?"),
             ..case(
@@ -149,6 +174,12 @@ fn cases() -> Vec<Case> {
             "camera `cam` is defined twice",
         ),
         case("second gn_render", format!("{BASE}gn_render cam\n"), 7, 1, "a scene has one `gn_render`"),
+    ]
+}
+
+/// Values out of range, non-finite numbers, degenerate surfaces and a scene without light.
+fn value_cases() -> Vec<Case> {
+    vec![
         case(
             "reflect out of range",
             base_with_line(1, "gn_material white radiosity reflect 0.5 1.0 0.5"),
@@ -234,6 +265,13 @@ fn cases() -> Vec<Case> {
             "no surface emits light",
         ),
         case("no gn_render", base_with_line(6, ""), 7, 1, "no `gn_render`"),
+    ]
+}
+
+/// Unknown kinds of geometry, lighting and shading, camera and output settings, and the
+/// limits on a scene's size.
+fn kind_and_limit_cases() -> Vec<Case> {
+    vec![
         case(
             "unknown geometry",
             base_with_line(3, "gn_model floor sphere 1 material white"),
@@ -307,16 +345,7 @@ fn cases() -> Vec<Case> {
             52,
             "over the limit",
         ),
-    ];
-    // Options after a missing value: the error is at the end of the command.
-    v.push(case(
-        "option without a value",
-        base_with_line(6, "gn_render cam threshold"),
-        6,
-        24,
-        "option `threshold` expects",
-    ));
-    v
+    ]
 }
 
 /// The errors refusing `script` within the default limits.
