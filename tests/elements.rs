@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::solve::{base_with_line, bench_scene, cornell, errors, mesh_and_solve, scene, solve, Receivers, BASE};
+use common::solve::{base_with_line, cornell, errors, mesh_and_solve, scene, Receivers, BASE};
 use glam::DVec3;
 use gnrad::mesh::Mesh;
 use gnrad::render::{self, FrameObserver, Renderer};
@@ -239,34 +239,4 @@ fn surfaces_with_and_without_elements_mix() {
     let (x, y) = (mean(&pm, &a.radiosity), mean(&mm, &b.radiosity));
     assert!((x - y).abs() <= 0.03 * x, "room mean {x} plain vs {y} mixed");
     assert_eq!(b.receiver_radiosity.len(), mm.receiver_count());
-}
-
-/// Per surface, the area-weighted mean radiosity (mean of R, G, B).
-fn named_surface_means(scene: &Scene, mesh: &Mesh, radiosity: &[DVec3]) -> Vec<(String, f64)> {
-    let mean = |k: usize| mesh.surface_mean(k, radiosity).element_sum() / 3.0;
-    scene.surfaces.iter().enumerate().map(|(k, s)| (s.name.clone(), mean(k))).collect()
-}
-
-#[test]
-#[ignore = "minutes: the plain 30k solve; run with --ignored (also `cargo bench --bench gems -- agreement`)"]
-fn the_30k_room_with_elements_agrees_with_the_plain_solve_at_the_same_resolution() {
-    let src = bench_scene("gems-room-30k-e8.gn");
-    let limits = Limits { max_patches: 1_000_000, ..Limits::default() };
-    let with = Scene::from_script(&src, &limits).unwrap();
-    let mut plain = with.clone();
-    for s in &mut plain.surfaces {
-        if let Some([m, n]) = s.elements.take() {
-            s.subdivide = [s.subdivide[0] * m, s.subdivide[1] * n];
-        }
-    }
-    let (mw, mp) = (Mesh::new(&with), Mesh::new(&plain));
-    assert_eq!(mw.element_count(), mp.patch_count());
-    let (a, b) = (solve(&with, &mw), solve(&plain, &mp));
-    for ((name, x), (_, y)) in
-        named_surface_means(&with, &mw, &a.radiosity).iter().zip(named_surface_means(&plain, &mp, &b.radiosity))
-    {
-        if y > 0.0 {
-            println!("{name:12} elements {x:.5} plain {y:.5} {:+.2}%", 100.0 * (x - y) / y);
-        }
-    }
 }
