@@ -27,8 +27,8 @@ use std::time::Instant;
 
 use glam::DVec3;
 use gnrad::mesh::Mesh;
-use gnrad::render::frames::{with_frame_thread, Backlog, Frames};
-use gnrad::render::{encode_png, encode_png_fast, FrameObserver, Image, Renderer};
+use gnrad::pipeline::{displayed_radiosity, with_frame_thread, FrameObserver};
+use gnrad::render::{encode_png, encode_png_fast, Backlog, Frames, Image, Renderer};
 use gnrad::scene::{Limits, Scene};
 use gnrad::solve::{Cancel, Observer, Progress, Solution, SolveConfig, Solver};
 
@@ -435,7 +435,7 @@ struct Copying {
 
 impl Observer for Copying {
     fn snapshot(&mut self, _shots: u64, solver: &Solver) {
-        self.values += gnrad::render::frames::displayed_radiosity(solver, false).len();
+        self.values += displayed_radiosity(solver, false).len();
     }
 }
 

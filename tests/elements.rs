@@ -5,7 +5,8 @@
 use glam::DVec3;
 use gnrad::gn::LineIndex;
 use gnrad::mesh::Mesh;
-use gnrad::render::{self, FrameObserver, Renderer};
+use gnrad::pipeline::FrameObserver;
+use gnrad::render::{self, Renderer};
 use gnrad::scene::{Limits, Scene};
 use gnrad::solve::{Cancel, SolveConfig, Solver};
 

@@ -33,7 +33,7 @@ fn fresh_database(test: &str) -> Option<String> {
 fn postgres_backend_conforms() {
     let Some(url) = fresh_database("postgres_backend_conforms") else { return };
     let backend = PostgresBackend::connect(&url).unwrap();
-    gnrad::store::conformance::run_all(&backend);
+    conformance::run_all(&backend);
 }
 
 fn node(name: &str, url: &str) -> Node {

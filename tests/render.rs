@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 use gnrad::mesh::Mesh;
+use gnrad::pipeline::FrameObserver;
 use gnrad::render::frames::Frames;
-use gnrad::render::{self, display, encode_png, frame_name, read_ppm, write_ppm, FrameObserver, Image, Renderer};
+use gnrad::render::{self, display, encode_png, frame_name, read_ppm, write_ppm, Image, Renderer};
 use gnrad::scene::{Limits, Scene};
 use gnrad::solve::{solve, Cancel, SolveConfig, Solver};
 

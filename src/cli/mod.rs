@@ -12,6 +12,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use crate::gn::LineIndex;
+use crate::pipeline::Stopped;
 use crate::scene::{Limits, Scene};
 
 /// gnrad: progressive-refinement radiosity for Gn scene scripts.
@@ -122,4 +123,14 @@ pub fn thread_pool(threads: Option<usize>) -> anyhow::Result<rayon::ThreadPool> 
         builder = builder.num_threads(n);
     }
     Ok(builder.build()?)
+}
+
+/// The error of a run that made no result: a frame that could not be written, or the
+/// solver's fault (a diverged solve).
+pub fn stopped<E: Into<anyhow::Error>>(stopped: Stopped<E>) -> anyhow::Error {
+    match stopped {
+        Stopped::Frame(e) => e.into(),
+        Stopped::Cancelled => anyhow::anyhow!("the solve was cancelled"),
+        Stopped::Diverged(message) => anyhow::anyhow!(message),
+    }
 }

@@ -12,11 +12,10 @@ use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{with_scene, LimitArgs};
-use crate::mesh::Mesh;
-use crate::render::frames::{with_frame_thread, Backlog, Frames};
-use crate::render::{frame_name, write_frame, write_image, Format, Image, ImageError, Renderer};
+use crate::pipeline::{Pipeline, Watch};
+use crate::render::{frame_name, write_frame, write_image, Backlog, Format, Image, ImageError};
 use crate::scene::SolveSettings;
-use crate::solve::{Cancel, Observer, Progress, SolveConfig, Solver};
+use crate::solve::{Cancel, Progress, SolveStats};
 
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
@@ -63,58 +62,22 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
             std::fs::create_dir_all(&frames_dir).with_context(|| format!("cannot create {}", frames_dir.display()))?;
         }
         let pool = super::thread_pool(args.threads)?;
-        let mesh = Mesh::new(&scene);
+        let pipeline = Pipeline::new(&scene);
         pool.install(|| {
-            let renderer = Renderer::new(&scene, &mesh);
-            let cancel = Cancel::new();
-            let mut frame_error: Option<anyhow::Error> = None;
             let mut frames_written = 0u64;
+            // A frame that cannot be written stops the solve: a failed run.
             let sink = |shots: u64, image: Image| {
-                let path = frames_dir.join(frame_name(&name, shots));
-                match write_file(&path, &image, format, write_frame) {
-                    Ok(()) => frames_written += 1,
-                    Err(e) => {
-                        // Stop the solve: a frame that cannot be written is a failed run.
-                        frame_error.get_or_insert(e);
-                        cancel.cancel();
-                    }
-                }
+                write_file(&frames_dir.join(frame_name(&name, shots)), &image, format, write_frame)?;
+                frames_written += 1;
+                anyhow::Ok(())
             };
-            let config = SolveConfig::from_scene(&scene);
-            let mut progress = Reporter::new(&scene.solve);
-            // Frames through a view plan built once (about one ray-cast image), gathered
-            // and written on a frame thread; the solve waits for it only when three are
-            // queued (or, with --skip-frames, frames are skipped rather than slow it).
+            // Every frame, the solve waiting for the frame thread if it must; or, with
+            // --skip-frames, frames skipped rather than slow it.
             let backlog = if args.skip_frames { Backlog::Skip } else { Backlog::Wait };
-            let start = Instant::now();
-            let frames = want_frames.then(|| Frames::new(&renderer, None));
-            let plan_seconds = start.elapsed().as_secs_f64();
-            let solution = match &frames {
-                Some(frames) => with_frame_thread(frames, backlog, &cancel, sink, |feed| {
-                    let mut observer = CliObserver { frames: Some(feed), progress: &mut progress };
-                    Solver::new(&scene, &mesh).run(&config, &mut observer, &cancel)
-                }),
-                None => {
-                    let mut observer = CliObserver { frames: None, progress: &mut progress };
-                    Solver::new(&scene, &mesh).run(&config, &mut observer, &cancel)
-                }
-            };
-            progress.finish();
-            if let Some(e) = frame_error {
-                return Err(e);
-            }
-            if let Some(message) = solution.stats.divergence() {
-                anyhow::bail!(message);
-            }
-            let start = Instant::now();
-            let image = match &frames {
-                Some(frames) => frames.final_image(&solution.receiver_radiosity),
-                None => renderer.render(&solution.receiver_radiosity, None),
-            };
-            // The render: the plan (if frames were asked for) and the final image.
-            let render_seconds = plan_seconds + start.elapsed().as_secs_f64();
-            write_file(&output, &image, format, write_image)?;
-            let st = &solution.stats;
+            let mut reporter = Reporter::new(&scene.solve);
+            let rendered = pipeline.render(backlog, sink, &mut reporter, &Cancel::new()).map_err(super::stopped)?;
+            write_file(&output, &rendered.image, format, write_image)?;
+            let st = &rendered.solution.stats;
             let frames = if want_frames {
                 let dir = if frames_dir.as_os_str().is_empty() { Path::new(".") } else { &frames_dir };
                 format!(", {frames_written} frames in {}", dir.display())
@@ -127,7 +90,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
                 st.stop,
                 st.unshot_fraction,
                 st.seconds,
-                render_seconds,
+                rendered.render_seconds,
                 output.display()
             );
             Ok(ExitCode::SUCCESS)
@@ -142,23 +105,6 @@ fn write_file(path: &Path, image: &Image, format: Format, write: Writer) -> anyh
 }
 
 type Writer = fn(&Image, Format, BufWriter<File>) -> Result<(), ImageError>;
-
-struct CliObserver<'p> {
-    frames: Option<&'p mut dyn Observer>,
-    progress: &'p mut Reporter,
-}
-
-impl Observer for CliObserver<'_> {
-    fn progress(&mut self, progress: &Progress) {
-        self.progress.update(progress);
-    }
-
-    fn snapshot(&mut self, shots: u64, solver: &Solver) {
-        if let Some(frames) = &mut self.frames {
-            frames.snapshot(shots, solver);
-        }
-    }
-}
 
 /// Solve progress on stderr: a bar when stderr is a terminal, else a line a second.
 struct Reporter {
@@ -179,9 +125,11 @@ impl Reporter {
         });
         Reporter { bar, threshold: settings.threshold, max_shots: settings.max_shots, last_line: None }
     }
+}
 
-    fn update(&mut self, p: &Progress) {
-        let done = fraction_done(p, self.threshold, self.max_shots);
+impl Watch for Reporter {
+    fn progress(&mut self, p: &Progress) {
+        let done = p.fraction_done(self.threshold, self.max_shots);
         let eta =
             if done > 0.0 { format_duration(p.elapsed.as_secs_f64() * (1.0 - done) / done) } else { "?".to_string() };
         let message =
@@ -200,24 +148,11 @@ impl Reporter {
         }
     }
 
-    fn finish(&self) {
+    fn solved(&mut self, _stats: &SolveStats) {
         if let Some(bar) = &self.bar {
             bar.finish_and_clear();
         }
     }
-}
-
-/// How far the solve is, in [0, 1]. The unshot fraction falls roughly geometrically
-/// with the shots, so progress is measured on a log scale from 1 down to the threshold;
-/// with `maxshots`, by the shot count if that is further along.
-fn fraction_done(p: &Progress, threshold: f64, max_shots: Option<u64>) -> f64 {
-    let by_power = if threshold >= 1.0 || p.unshot_fraction <= 0.0 {
-        1.0
-    } else {
-        (p.unshot_fraction.ln() / threshold.ln()).clamp(0.0, 1.0)
-    };
-    let by_shots = max_shots.map_or(0.0, |m| (p.shots as f64 / m as f64).min(1.0));
-    by_power.max(by_shots)
 }
 
 fn format_duration(seconds: f64) -> String {
@@ -236,17 +171,10 @@ fn format_duration(seconds: f64) -> String {
 mod tests {
     use super::*;
 
-    fn progress(shots: u64, unshot_fraction: f64) -> Progress {
-        Progress { shots, unshot_fraction, elapsed: Duration::from_secs(10) }
-    }
-
     #[test]
-    fn progress_is_logarithmic_in_the_unshot_fraction() {
-        assert_eq!(fraction_done(&progress(1, 1.0), 0.01, None), 0.0);
-        assert!((fraction_done(&progress(1, 0.1), 0.01, None) - 0.5).abs() < 1e-12);
-        assert_eq!(fraction_done(&progress(1, 0.001), 0.01, None), 1.0);
-        assert_eq!(fraction_done(&progress(50, 0.5), 0.01, Some(100)), 0.5);
+    fn durations_read_as_minutes_and_seconds() {
         assert_eq!(format_duration(125.4), "2m05s");
+        assert_eq!(format_duration(42.0), "42s");
         assert_eq!(format_duration(f64::INFINITY), "?");
     }
 }

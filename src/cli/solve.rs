@@ -7,9 +7,8 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 
 use super::{with_scene, LimitArgs};
-use crate::export::PatchesJson;
-use crate::mesh::Mesh;
-use crate::solve::{solve, Cancel};
+use crate::pipeline::Pipeline;
+use crate::solve::Cancel;
 
 #[derive(Debug, clap::Args)]
 pub struct SolveArgs {
@@ -28,19 +27,16 @@ pub struct SolveArgs {
 pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     with_scene(&args.file, &args.limits.limits(), |scene| {
         let pool = super::thread_pool(args.threads)?;
-        let mesh = Mesh::new(&scene);
-        let solution = pool.install(|| solve(&scene, &mesh, &mut (), &Cancel::new()));
+        let pipeline = Pipeline::new(&scene);
+        let solution = pool.install(|| pipeline.solve(&mut (), &Cancel::new())).map_err(super::stopped)?;
         let st = &solution.stats;
-        if let Some(message) = st.divergence() {
-            anyhow::bail!(message);
-        }
-        println!("patches:          {}", mesh.patch_count());
+        println!("patches:          {}", pipeline.mesh().patch_count());
         println!("shots:            {} ({:?})", st.shots, st.stop);
         println!("unshot fraction:  {:.6}", st.unshot_fraction);
         println!("seconds:          {:.3}", st.seconds);
         println!("receiver updates: {:.3e} per second", st.receiver_updates as f64 / st.seconds.max(1e-9));
         if let Some(out) = &args.patches {
-            let json = serde_json::to_vec(&PatchesJson::new(&scene, &mesh, &solution))?;
+            let json = pipeline.patches_json(&solution)?;
             std::fs::write(out, json).with_context(|| format!("cannot write {}", out.display()))?;
         }
         Ok(ExitCode::SUCCESS)

@@ -58,7 +58,7 @@ impl Diagnostic {
 }
 
 /// A 1-based line and column (the column counts characters, not bytes).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LineCol {
     pub line: usize,
     pub column: usize,

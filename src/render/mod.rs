@@ -8,6 +8,7 @@
 
 pub mod camera;
 pub mod display;
+pub mod frame_thread;
 pub mod frames;
 pub mod plan;
 pub mod raster;
@@ -21,7 +22,8 @@ use crate::mesh::Mesh;
 use crate::scene::Scene;
 
 pub use camera::PinholeCamera;
-pub use frames::{frame_name, FrameObserver};
+pub use frame_thread::Backlog;
+pub use frames::{frame_name, Frames};
 pub use plan::ViewPlan;
 pub use raster::{
     encode_png, encode_png_fast, read_ppm, write_frame, write_image, write_ppm, Format, Image, ImageError, PpmError,

@@ -1,29 +1,28 @@
-//! The HTTP API: routes, handlers and wire types. Handlers convert wire input to domain
-//! types at the edge (a script to a validated `Scene` before it is queued) and never set
-//! a job's status themselves: they ask the store, which runs the state machine.
+//! The HTTP API: routes and handlers. Handlers convert wire input to domain types at the
+//! edge (a script to a validated `Scene` before it is queued), answer with the wire
+//! types of [`wire`](super::wire), and never set a job's status themselves: they ask the
+//! store, which runs the state machine.
 
 use std::collections::HashMap;
 use std::sync::Arc;
-use std::time::SystemTime;
 
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, Query, Request, State};
-use axum::http::{header, HeaderMap, HeaderValue, Method, StatusCode};
+use axum::http::{header, HeaderMap, HeaderName, HeaderValue, Method, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use serde::Serialize;
 use uuid::Uuid;
 
 use super::events;
 use super::jobs::Jobs;
 use super::problem::ApiError;
-use super::state::Status;
 use super::web;
+use super::wire::{JobJson, JobList};
 use super::{metrics, Shared};
-use crate::scene::Scene;
-use crate::store::{self, JobRecord, StoreError};
+use crate::scene::{Limits, Scene};
+use crate::store::{self, JobRecord, Status, StoreError};
 
 /// Every route: (method, path). The OpenAPI contract test checks `api/openapi.yaml`
 /// against this list, and `router` builds from the same paths.
@@ -72,143 +71,6 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .merge(v1)
         .fallback(|| async { ApiError::NoSuchResult })
         .with_state(shared)
-}
-
-// ---- wire types -------------------------------------------------------------------
-
-#[derive(Serialize)]
-pub struct JobJson {
-    pub id: Uuid,
-    pub status: Status,
-    pub created_at: String,
-    pub started_at: Option<String>,
-    pub finished_at: Option<String>,
-    pub cancel_requested: bool,
-    pub attempts: u32,
-    /// The node that ran (or runs) the job.
-    pub node: Option<String>,
-    pub progress: ProgressJson,
-    pub frames: Vec<FrameJson>,
-    pub links: LinksJson,
-    pub error: Option<JobErrorJson>,
-    pub scene: SceneJson,
-}
-
-#[derive(Serialize)]
-pub struct ProgressJson {
-    pub shots: u64,
-    pub max_shots: u64,
-    pub unshot_fraction: f64,
-    pub fraction: f64,
-    pub eta_s: Option<f64>,
-}
-
-#[derive(Serialize)]
-pub struct FrameJson {
-    pub shot: u64,
-    pub png: String,
-    pub ppm: String,
-}
-
-#[derive(Serialize)]
-pub struct LinksJson {
-    #[serde(rename = "self")]
-    pub this: String,
-    pub events: String,
-    pub cancel: String,
-    pub latest_frame: Option<String>,
-    pub image_png: Option<String>,
-    pub image_ppm: Option<String>,
-    pub patches: Option<String>,
-}
-
-#[derive(Serialize)]
-pub struct JobErrorJson {
-    pub code: String,
-    pub message: String,
-}
-
-#[derive(Serialize)]
-pub struct SceneJson {
-    pub surfaces: u64,
-    pub patches: u64,
-    pub width: u32,
-    pub height: u32,
-    pub output: String,
-    pub threshold: f64,
-}
-
-impl JobJson {
-    pub fn new(r: &JobRecord) -> JobJson {
-        let base = format!("/v1/jobs/{}", r.id);
-        let done = r.status == Status::Succeeded;
-        let result = |path: &str| done.then(|| format!("{base}/{path}"));
-        JobJson {
-            id: r.id,
-            status: r.status,
-            created_at: rfc3339(r.created_at),
-            started_at: r.started_at.map(rfc3339),
-            finished_at: r.finished_at.map(rfc3339),
-            cancel_requested: r.cancel_requested,
-            attempts: r.attempts,
-            node: r.node.clone(),
-            progress: ProgressJson {
-                shots: r.progress.shots,
-                max_shots: r.progress.max_shots,
-                unshot_fraction: r.progress.unshot_fraction,
-                fraction: r.progress.fraction,
-                eta_s: r.progress.eta_s,
-            },
-            frames: r.frames.iter().map(|&shot| FrameJson::new(&base, shot)).collect(),
-            links: LinksJson {
-                events: format!("{base}/events"),
-                cancel: format!("{base}/cancel"),
-                latest_frame: (!r.frames.is_empty()).then(|| format!("{base}/frames/latest.png")),
-                image_png: result("image.png"),
-                image_ppm: result("image.ppm"),
-                patches: result("patches.json"),
-                this: base.clone(),
-            },
-            error: r.error.as_ref().map(|e| JobErrorJson { code: e.code.clone(), message: e.message.clone() }),
-            scene: SceneJson {
-                surfaces: r.scene.surfaces,
-                patches: r.scene.patches,
-                width: r.scene.width,
-                height: r.scene.height,
-                output: r.scene.output.clone(),
-                threshold: r.scene.threshold,
-            },
-        }
-    }
-}
-
-impl FrameJson {
-    pub fn new(base: &str, shot: u64) -> FrameJson {
-        FrameJson { shot, png: format!("{base}/frames/{shot}.png"), ppm: format!("{base}/frames/{shot}.ppm") }
-    }
-}
-
-/// `2026-12-13T23:41:10.123Z`, from the Unix clock (civil-from-days, Howard Hinnant).
-pub fn rfc3339(t: SystemTime) -> String {
-    let d = t.duration_since(SystemTime::UNIX_EPOCH).unwrap_or_default();
-    let secs = d.as_secs() as i64;
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60,
-        d.subsec_millis()
-    )
 }
 
 // ---- middleware -------------------------------------------------------------------
@@ -293,7 +155,7 @@ async fn submit(State(shared): State<Arc<Shared>>, headers: HeaderMap, body: Bod
 }
 
 /// Bytes -> validated scene, or the script errors with lines and columns.
-fn parse_script(bytes: &Bytes, limits: &crate::scene::Limits) -> Result<(Scene, String), ApiError> {
+fn parse_script(bytes: &Bytes, limits: &Limits) -> Result<(Scene, String), ApiError> {
     let src = match std::str::from_utf8(bytes) {
         Ok(s) => s,
         Err(e) => {
@@ -352,13 +214,6 @@ async fn job(
         return Ok((StatusCode::NOT_MODIFIED, [(header::ETAG, tag)]).into_response());
     }
     Ok(([(header::ETAG, tag)], Json(JobJson::new(&record))).into_response())
-}
-
-#[derive(Serialize)]
-struct JobList {
-    jobs: Vec<JobJson>,
-    /// Pass as `cursor` for the next (older) page; absent on the last page.
-    next_cursor: Option<String>,
 }
 
 async fn list(
@@ -467,8 +322,6 @@ async fn frame(
     }
 }
 
-use axum::http::HeaderName;
-
 fn png_to_ppm(png: &[u8]) -> Result<Vec<u8>, String> {
     let decoded =
         image::load_from_memory_with_format(png, image::ImageFormat::Png).map_err(|e| e.to_string())?.to_rgb8();
@@ -484,16 +337,6 @@ pub const METHODS: [Method; 3] = [Method::GET, Method::POST, Method::DELETE];
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::time::Duration;
-
-    #[test]
-    fn rfc3339_formats_utc() {
-        assert_eq!(rfc3339(SystemTime::UNIX_EPOCH), "1970-01-01T00:00:00.000Z");
-        let t = SystemTime::UNIX_EPOCH + Duration::from_millis(1_797_205_270_123);
-        assert_eq!(rfc3339(t), "2026-12-13T23:41:10.123Z");
-        let leap = SystemTime::UNIX_EPOCH + Duration::from_secs(951_782_400); // 2000-02-29
-        assert_eq!(rfc3339(leap), "2000-02-29T00:00:00.000Z");
-    }
 
     #[test]
     fn constant_time_eq_compares_whole_strings() {

@@ -12,14 +12,13 @@ use futures_util::stream::{self, Stream, StreamExt};
 use serde::Serialize;
 use tokio::sync::watch;
 
-use super::api::{FrameJson, JobJson};
 use super::problem::ApiError;
-use super::state::Status;
-use crate::store::{JobId, JobRecord};
+use super::wire::{FrameJson, JobJson, ProgressEvent};
+use super::Shared;
+use crate::store::{JobId, JobRecord, Status};
 
 /// How often a stream re-reads its job when nothing on this node changed it.
 const REREAD: Duration = Duration::from_secs(1);
-use super::Shared;
 
 struct Cursor {
     shared: Arc<Shared>,
@@ -36,13 +35,6 @@ struct Sent {
     /// The newest frame sent (frames only ever get newer; old ones may be thinned out).
     last_frame: Option<u64>,
     shots: u64,
-}
-
-#[derive(Serialize)]
-struct ProgressEvent<'a> {
-    status: Status,
-    #[serde(flatten)]
-    progress: &'a super::api::ProgressJson,
 }
 
 pub async fn stream(
@@ -121,7 +113,10 @@ impl Cursor {
                     out.push(json_event("frame", &FrameJson::new(&job.links.this, shot)));
                 }
                 if r.progress.shots != sent.shots && r.status == Status::Running {
-                    out.push(json_event("progress", &ProgressEvent { status: r.status, progress: &job.progress }));
+                    out.push(json_event(
+                        "progress",
+                        &ProgressEvent { status: r.status.as_str(), progress: &job.progress },
+                    ));
                 }
                 if sent.status != r.status {
                     out.push(json_event("status", &job));

@@ -13,11 +13,11 @@ use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
 use super::metrics::Histogram;
-use super::state::{Outcome, Status};
 use crate::scene::{Limits, Scene};
 use crate::solve::Cancel;
 use crate::store::{
-    Backend, Counts, JobError, JobId, JobProgress, JobRecord, NewJob, Results, Run, SceneSummary, StoreError,
+    Backend, Counts, JobError, JobId, JobProgress, JobRecord, NewJob, Outcome, Results, Run, SceneSummary, Status,
+    StoreError,
 };
 
 /// How this node uses the store.

@@ -61,7 +61,7 @@ pub fn render(counts: &Counts, solve_seconds: &Histogram, workers: usize) -> Str
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::service::state::Status;
+    use crate::store::Status;
 
     #[test]
     fn histogram_buckets_are_cumulative_in_the_exposition() {

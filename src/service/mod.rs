@@ -10,8 +10,8 @@ pub mod events;
 pub mod jobs;
 pub mod metrics;
 pub mod problem;
-pub mod state;
 pub mod web;
+pub mod wire;
 pub mod worker;
 
 use std::future::Future;

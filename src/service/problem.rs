@@ -110,7 +110,7 @@ impl ApiError {
 
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {
-        use super::state::TransitionError;
+        use crate::store::state::TransitionError;
         match e {
             StoreError::NotFound => ApiError::NotFound,
             StoreError::QueueFull(_) => ApiError::QueueFull,

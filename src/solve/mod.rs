@@ -116,6 +116,80 @@ pub struct Progress {
     pub elapsed: Duration,
 }
 
+impl Progress {
+    /// How far a solve that stops at `threshold` (and after `max_shots`, if given) has
+    /// got, in [0, 1]. The unshot fraction falls roughly geometrically from 1, so by
+    /// power the measure is ln(unshot) / ln(threshold), and 1 once the unshot fraction is
+    /// at or below the threshold, where the solve stops (so at threshold 1 a solve is done
+    /// before its first shot); by shots it is shots / max_shots. The further of the two,
+    /// so it never falls as the solve goes on.
+    pub fn fraction_done(&self, threshold: f64, max_shots: Option<u64>) -> f64 {
+        let unshot = self.unshot_fraction;
+        let by_power = if unshot <= threshold {
+            1.0
+        } else if unshot.is_nan() || unshot >= 1.0 || threshold <= 0.0 {
+            0.0 // no power shot yet (or not a number), or a threshold no solve reaches
+        } else {
+            (unshot.ln() / threshold.ln()).clamp(0.0, 1.0)
+        };
+        let by_shots = match max_shots {
+            Some(0) => 1.0,
+            Some(max) => (self.shots as f64 / max as f64).min(1.0),
+            None => 0.0,
+        };
+        by_power.max(by_shots)
+    }
+}
+
+#[cfg(test)]
+mod fraction_done_tests {
+    use super::Progress;
+    use std::time::Duration;
+
+    fn at(shots: u64, unshot_fraction: f64) -> Progress {
+        Progress { shots, unshot_fraction, elapsed: Duration::from_secs(1) }
+    }
+
+    #[test]
+    fn progress_is_logarithmic_in_the_unshot_fraction_or_counts_shots() {
+        assert_eq!(at(0, 1.0).fraction_done(0.01, None), 0.0);
+        assert!((at(1, 0.1).fraction_done(0.01, None) - 0.5).abs() < 1e-12);
+        assert_eq!(at(1, 0.01).fraction_done(0.01, None), 1.0);
+        assert_eq!(at(1, 0.001).fraction_done(0.01, None), 1.0);
+        assert_eq!(at(50, 0.5).fraction_done(0.01, Some(100)), 0.5);
+        assert_eq!(at(500, 0.9).fraction_done(0.01, Some(1000)), 0.5);
+        assert_eq!(at(7, f64::NAN).fraction_done(0.01, Some(14)), 0.5);
+        // A shot limit of 0 stops the solve before its first shot.
+        assert_eq!(at(0, 1.0).fraction_done(0.01, Some(0)), 1.0);
+    }
+
+    #[test]
+    fn at_threshold_1_a_solve_is_done_before_its_first_shot() {
+        // The solve stops once the unshot fraction is at or below the threshold: at
+        // threshold 1 that is at the start, where the unshot fraction is 1.
+        assert_eq!(at(0, 1.0).fraction_done(1.0, None), 1.0);
+        assert_eq!(at(0, 1.0).fraction_done(1.0, Some(1000)), 1.0);
+        assert_eq!(at(3, 0.4).fraction_done(1.0, None), 1.0);
+    }
+
+    #[test]
+    fn progress_never_falls_as_the_unshot_fraction_falls_and_ends_at_1() {
+        for threshold in [1e-4, 0.01, 0.1, 0.5, 0.99, 1.0] {
+            let mut last = 0.0;
+            for k in 0..=400 {
+                let unshot = 1.2 * (1e-5f64 / 1.2).powf(k as f64 / 400.0);
+                let done = at(k, unshot).fraction_done(threshold, Some(1000));
+                assert!((0.0..=1.0).contains(&done), "{threshold} {unshot}: {done}");
+                assert!(done >= last, "threshold {threshold}: {last} then {done} at unshot {unshot}");
+                if unshot <= threshold {
+                    assert_eq!(done, 1.0, "threshold {threshold}, unshot {unshot}");
+                }
+                last = done;
+            }
+        }
+    }
+}
+
 /// Watches a solve. Both methods run on the solving thread between shots, so they
 /// should be quick (hand heavy work such as rendering a frame to another thread if the
 /// solve must not wait for it).
@@ -128,8 +202,7 @@ pub trait Observer {
 impl Observer for () {}
 
 /// Why a solve stopped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stop {
     Converged,
     MaxShots,

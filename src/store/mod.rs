@@ -3,20 +3,22 @@
 //! default, nothing to install) and PostgreSQL (many nodes sharing one queue).
 //!
 //! A backend knows nothing of HTTP or the solver. Every status change it makes goes
-//! through [`transition`](crate::service::state::transition), inside a transaction, so
-//! all backends agree on the job lifecycle. Writes by a worker (progress, frames, the
-//! result) name the node holding the job's lease and are refused from any other: a node
-//! that lost its lease cannot overwrite the rerun.
+//! through [`state::transition`], inside a transaction, so all backends agree on the job
+//! lifecycle. Writes by a worker (progress, frames, the result) name the run holding the
+//! job's lease and are refused from any other ([`runs`]): a node that lost its lease
+//! cannot overwrite the rerun.
 
-pub mod conformance;
 pub mod postgres;
+pub mod runs;
 pub mod sqlite;
+pub mod state;
 
 use std::time::{Duration, SystemTime};
 
 use uuid::Uuid;
 
-use crate::service::state::{Outcome, Status, TransitionError};
+use state::TransitionError;
+pub use state::{Outcome, Status};
 
 /// A job id: a random (v4) UUID, so ids cannot be guessed from one another.
 pub type JobId = Uuid;

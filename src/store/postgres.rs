@@ -9,8 +9,9 @@ use std::time::Duration;
 use ::postgres::{Client, NoTls, Row, Transaction};
 use uuid::Uuid;
 
+use super::runs::{finish_status, lost_run, LostRun};
+use super::state::{transition, Effect, Event};
 use super::*;
-use crate::service::state::{transition, Effect, Event};
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS gnrad_jobs (
@@ -300,13 +301,12 @@ impl Backend for PostgresBackend {
         error: Option<&JobError>,
     ) -> Result<(), StoreError> {
         self.tx(|tx| {
-            let from = lock_status(tx, id)?;
+            let status = lock_status(tx, id)?;
             let row = tx.query_one("SELECT node, attempts FROM gnrad_jobs WHERE id = $1", &[&id])?;
-            let (owner, attempts): (Option<String>, i32) = (row.try_get(0)?, row.try_get(1)?);
-            if from != Status::Running || owner.as_deref() != Some(run.node) || attempts as u32 != run.attempt {
+            let (node, attempts): (Option<String>, i32) = (row.try_get(0)?, row.try_get(1)?);
+            let Some(to) = finish_status(run, status, node.as_deref(), attempts.into(), outcome)? else {
                 return Ok(()); // the job was taken away (its lease expired): the rerun decides
-            }
-            let (to, _) = transition(from, Event::Finish(outcome))?;
+            };
             if let Some(r) = results {
                 for (name, bytes) in [(IMAGE_PNG, &r.png), (IMAGE_PPM, &r.ppm), (PATCHES_JSON, &r.patches_json)] {
                     tx.execute(
@@ -460,37 +460,40 @@ impl Backend for PostgresBackend {
     }
 }
 
+/// Requeues (or, past `max_attempts`, fails; or, if cancel was asked, cancels) running
+/// jobs, whose rows the caller has locked.
 fn requeue_pg(tx: &mut Transaction, ids: &[Uuid], max_attempts: u32) -> Result<Vec<JobId>, StoreError> {
     for id in ids {
         let row = tx.query_one("SELECT attempts, cancel_requested FROM gnrad_jobs WHERE id = $1", &[id])?;
         let (attempts, cancel): (i32, bool) = (row.try_get(0)?, row.try_get(1)?);
-        let from = Status::Running;
-        if cancel {
-            let (to, _) = transition(from, Event::Finish(Outcome::Canceled))?;
-            tx.execute(
-                &format!(
-                    "UPDATE gnrad_jobs SET status = $2, finished_ms = {NOW_MS}, lease_expires = NULL, version = version + 1
-                     WHERE id = $1"
-                ),
-                &[id, &to.as_str()],
-            )?;
-        } else if attempts as u64 >= u64::from(max_attempts) {
-            let (to, _) = transition(from, Event::Finish(Outcome::Failed))?;
-            tx.execute(
-                &format!(
-                    "UPDATE gnrad_jobs SET status = $2, finished_ms = {NOW_MS}, lease_expires = NULL,
-                         error_code = 'attempts_exhausted', error_message = $3, version = version + 1 WHERE id = $1"
-                ),
-                &[id, &to.as_str(), &format!("the job's worker was lost {attempts} times")],
-            )?;
-        } else {
-            let (to, _) = transition(from, Event::Requeue)?;
-            tx.execute("DELETE FROM gnrad_artifacts WHERE job_id = $1 AND name LIKE 'frames/%'", &[id])?;
-            tx.execute(
-                "UPDATE gnrad_jobs SET status = $2, lease_expires = NULL, started_ms = NULL, shots = 0, unshot = 1,
-                     fraction = 0, eta_s = NULL, frames = '', version = version + 1 WHERE id = $1",
-                &[id, &to.as_str()],
-            )?;
+        let (to, end) = lost_run(Status::Running, attempts.into(), cancel, max_attempts)?;
+        match end {
+            LostRun::Canceled => {
+                tx.execute(
+                    &format!(
+                        "UPDATE gnrad_jobs SET status = $2, finished_ms = {NOW_MS}, lease_expires = NULL, version = version + 1
+                         WHERE id = $1"
+                    ),
+                    &[id, &to.as_str()],
+                )?;
+            }
+            LostRun::Failed(error) => {
+                tx.execute(
+                    &format!(
+                        "UPDATE gnrad_jobs SET status = $2, finished_ms = {NOW_MS}, lease_expires = NULL,
+                             error_code = $3, error_message = $4, version = version + 1 WHERE id = $1"
+                    ),
+                    &[id, &to.as_str(), &error.code, &error.message],
+                )?;
+            }
+            LostRun::Requeued => {
+                tx.execute("DELETE FROM gnrad_artifacts WHERE job_id = $1 AND name LIKE 'frames/%'", &[id])?;
+                tx.execute(
+                    "UPDATE gnrad_jobs SET status = $2, lease_expires = NULL, started_ms = NULL, shots = 0, unshot = 1,
+                         fraction = 0, eta_s = NULL, frames = '', version = version + 1 WHERE id = $1",
+                    &[id, &to.as_str()],
+                )?;
+            }
         }
     }
     Ok(ids.to_vec())

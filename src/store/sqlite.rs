@@ -8,8 +8,9 @@ use std::time::{Duration, SystemTime};
 use rusqlite::{params, Connection, OptionalExtension, Row, TransactionBehavior};
 use uuid::Uuid;
 
+use super::runs::{finish_status, lost_run, LostRun};
+use super::state::{transition, Effect, Event};
 use super::*;
-use crate::service::state::{transition, Effect, Event};
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS jobs (
@@ -283,13 +284,11 @@ impl Backend for SqliteBackend {
                 Ok((r.get(0)?, r.get(1)?, r.get(2)?))
             })
             .optional()?;
-        let is_current = current.is_some_and(|(node, attempts, status)| {
-            node.as_deref() == Some(run.node) && attempts == i64::from(run.attempt) && status == "running"
-        });
-        if !is_current {
+        let Some((node, attempts, status)) = current else { return Ok(()) };
+        let status = Status::parse(&status).ok_or_else(|| StoreError::Corrupt(format!("status {status}")))?;
+        let Some(to) = finish_status(run, status, node.as_deref(), attempts, outcome)? else {
             return Ok(()); // the job was taken away (its lease expired): the rerun decides
-        }
-        let (to, _) = transition(status_in(&tx, &id)?, Event::Finish(outcome))?;
+        };
         if let Some(r) = results {
             for (name, bytes) in [(IMAGE_PNG, &r.png), (IMAGE_PPM, &r.ppm), (PATCHES_JSON, &r.patches_json)] {
                 tx.execute(
@@ -450,54 +449,33 @@ fn requeue_sqlite(tx: &Connection, ids: &[String], max_attempts: u32) -> Result<
             tx.query_row("SELECT attempts, cancel_requested FROM jobs WHERE id = ?1", [id], |r| {
                 Ok((r.get(0)?, r.get(1)?))
             })?;
-        let from = status_in(tx, id)?;
-        if cancel != 0 {
-            let (to, _) = transition(from, Event::Finish(Outcome::Canceled))?;
-            tx.execute(
-                "UPDATE jobs SET status = ?2, finished_ms = ?3, lease_expires_ms = NULL, version = version + 1 WHERE id = ?1",
-                params![id, to.as_str(), now_ms()],
-            )?;
-        } else if attempts as u64 >= u64::from(max_attempts) {
-            let (to, _) = transition(from, Event::Finish(Outcome::Failed))?;
-            tx.execute(
-                "UPDATE jobs SET status = ?2, finished_ms = ?3, lease_expires_ms = NULL, error_code = 'attempts_exhausted',
-                     error_message = ?4, version = version + 1 WHERE id = ?1",
-                params![id, to.as_str(), now_ms(), format!("the job's worker was lost {attempts} times")],
-            )?;
-        } else {
-            let (to, _) = transition(from, Event::Requeue)?;
-            // The rerun starts over: its progress and frames replace the lost run's.
-            tx.execute("DELETE FROM artifacts WHERE job_id = ?1 AND name LIKE 'frames/%'", [id])?;
-            tx.execute(
-                "UPDATE jobs SET status = ?2, lease_expires_ms = NULL, started_ms = NULL, shots = 0, unshot = 1,
-                     fraction = 0, eta_s = NULL, frames = '', version = version + 1 WHERE id = ?1",
-                params![id, to.as_str()],
-            )?;
+        let (to, end) = lost_run(status_in(tx, id)?, attempts, cancel != 0, max_attempts)?;
+        match end {
+            LostRun::Canceled => {
+                tx.execute(
+                    "UPDATE jobs SET status = ?2, finished_ms = ?3, lease_expires_ms = NULL, version = version + 1 WHERE id = ?1",
+                    params![id, to.as_str(), now_ms()],
+                )?;
+            }
+            LostRun::Failed(error) => {
+                tx.execute(
+                    "UPDATE jobs SET status = ?2, finished_ms = ?3, lease_expires_ms = NULL, error_code = ?4,
+                         error_message = ?5, version = version + 1 WHERE id = ?1",
+                    params![id, to.as_str(), now_ms(), error.code, error.message],
+                )?;
+            }
+            LostRun::Requeued => {
+                tx.execute("DELETE FROM artifacts WHERE job_id = ?1 AND name LIKE 'frames/%'", [id])?;
+                tx.execute(
+                    "UPDATE jobs SET status = ?2, lease_expires_ms = NULL, started_ms = NULL, shots = 0, unshot = 1,
+                         fraction = 0, eta_s = NULL, frames = '', version = version + 1 WHERE id = ?1",
+                    params![id, to.as_str()],
+                )?;
+            }
         }
         if let Ok(u) = Uuid::parse_str(id) {
             touched.push(u);
         }
     }
     Ok(touched)
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn conforms() {
-        let backend = super::SqliteBackend::in_memory().unwrap();
-        super::conformance::run_all(&backend);
-    }
-
-    #[test]
-    fn survives_reopening() {
-        let dir = std::env::temp_dir().join(format!("gnrad-sqlite-{}", uuid::Uuid::new_v4()));
-        let id = {
-            let backend = super::SqliteBackend::open(&dir).unwrap();
-            super::Backend::enqueue(&backend, &super::conformance::new_job(), 10).unwrap().id
-        };
-        let backend = super::SqliteBackend::open(&dir).unwrap();
-        assert_eq!(super::Backend::get(&backend, id).unwrap().unwrap().status, super::Status::Queued);
-        let _ = std::fs::remove_dir_all(dir);
-    }
 }

@@ -1,5 +1,6 @@
-//! Every job-state transition, as one pure function. Handlers and workers never set a
-//! status: they send an [`Event`] and the store applies what [`transition`] returns.
+//! The job state machine: every job-state transition, as one pure function. Handlers
+//! and workers never set a status: the store turns their calls into an [`Event`] and
+//! applies what [`transition`] returns, inside the transaction that changes the job.
 //!
 //! ```text
 //!   queued --claim--> running --finish(succeeded | failed | canceled)--> terminal
@@ -7,10 +8,8 @@
 //!   running --requeue--> queued (its worker was lost: shutdown, crash, expired lease)
 //! ```
 
-use serde::{Deserialize, Serialize};
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+/// A job's status; [`Status::as_str`] is its name in the database and on the wire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Status {
     Queued,
     Running,
@@ -160,7 +159,6 @@ mod tests {
     fn status_names_round_trip() {
         for s in Status::ALL {
             assert_eq!(Status::parse(s.as_str()), Some(s));
-            assert_eq!(serde_json::to_string(&s).unwrap(), format!("\"{}\"", s.as_str()));
         }
         assert_eq!(Status::parse("done"), None);
     }

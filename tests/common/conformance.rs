@@ -1,10 +1,12 @@
 //! The behaviour every [`Backend`] must have, as one suite run against each (SQLite in
-//! the unit tests, PostgreSQL in `tests/postgres.rs`). Panics on the first departure.
+//! `tests/store.rs`, PostgreSQL in `tests/postgres.rs`). Panics on the first departure.
 
 use std::time::Duration;
 
-use super::*;
-use crate::service::state::{Outcome, Status};
+use gnrad::store::{
+    frame_artifact, Backend, JobError, JobId, JobProgress, Lease, NewJob, Outcome, Results, Run, SceneSummary, Status,
+    StoreError, IMAGE_PNG, PATCHES_JSON,
+};
 
 pub fn new_job() -> NewJob {
     NewJob {

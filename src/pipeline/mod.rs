@@ -1,0 +1,174 @@
+//! One run of a scene, as the command line and the service worker both make it:
+//! scene -> mesh -> solve (with its frames on a frame thread) -> final image -> exports.
+//!
+//! The pipeline is where the solver meets the renderer: it adapts the solver's
+//! [`Observer`] callbacks to the caller's [`Watch`] (progress, on the solving thread) and
+//! to the render layer's frame thread (fed the displayed radiosity every N shots, see
+//! [`frames`]), and applies one rule to every run's end ([`Stopped`]). The callers keep
+//! only what is theirs: where frames and images go, and how progress is shown.
+
+pub mod frames;
+
+use std::convert::Infallible;
+use std::time::Instant;
+
+use crate::export::PatchesJson;
+use crate::mesh::Mesh;
+use crate::render::{Backlog, Frames, Image, Renderer};
+use crate::scene::Scene;
+use crate::solve::{Cancel, Observer, Progress, Solution, SolveConfig, SolveStats, Solver, Stop};
+pub use frames::{displayed_radiosity, with_frame_thread, FrameObserver};
+
+/// What the caller hears of a run, on the solving thread (keep it quick).
+pub trait Watch {
+    /// After every shot.
+    fn progress(&mut self, _progress: &Progress) {}
+    /// Once, when the solve has stopped, before the final image.
+    fn solved(&mut self, _stats: &SolveStats) {}
+}
+
+impl Watch for () {}
+
+/// Why a run made no image.
+#[derive(Debug, PartialEq)]
+pub enum Stopped<E = Infallible> {
+    /// The frame sink failed (and the solve was cancelled for it): its first error.
+    Frame(E),
+    /// The solve was cancelled.
+    Cancelled,
+    /// The solve diverged: a fault in the solver, with the message for the user.
+    Diverged(String),
+}
+
+/// A finished run: the solution and its final image.
+pub struct Rendered {
+    pub solution: Solution,
+    pub image: Image,
+    /// Seconds spent on images besides the frames: the frames' view plan and the final
+    /// image.
+    pub render_seconds: f64,
+}
+
+/// A scene ready to solve: its mesh and how to solve it.
+pub struct Pipeline<'s> {
+    scene: &'s Scene,
+    mesh: Mesh,
+    config: SolveConfig,
+}
+
+impl<'s> Pipeline<'s> {
+    /// Meshes `scene`, to solve it with its own settings.
+    pub fn new(scene: &'s Scene) -> Pipeline<'s> {
+        Pipeline { scene, mesh: Mesh::new(scene), config: SolveConfig::from_scene(scene) }
+    }
+
+    /// Stops the solve after `max_shots` whatever the scene says (the service's cap).
+    pub fn with_max_shots(mut self, max_shots: u64) -> Pipeline<'s> {
+        self.config.settings.max_shots = Some(max_shots);
+        self
+    }
+
+    pub fn scene(&self) -> &'s Scene {
+        self.scene
+    }
+
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+
+    /// Solves, without frames or images (`gnrad solve`).
+    pub fn solve(&self, watch: &mut dyn Watch, cancel: &Cancel) -> Result<Solution, Stopped> {
+        let solution = self.run_solver(&mut Watching { watch, frames: None }, cancel);
+        watch.solved(&solution.stats);
+        ended(&solution.stats)?;
+        Ok(solution)
+    }
+
+    /// Solves and renders: with the camera's `iteration N` a frame every N shots goes to
+    /// `sink` from a frame thread (as `backlog` says), then the final image. A frame the
+    /// sink cannot take cancels the solve and ends the run with its error.
+    pub fn render<S, E>(
+        &self,
+        backlog: Backlog,
+        mut sink: S,
+        watch: &mut dyn Watch,
+        cancel: &Cancel,
+    ) -> Result<Rendered, Stopped<E>>
+    where
+        S: FnMut(u64, Image) -> Result<(), E> + Send,
+        E: Send,
+    {
+        let renderer = Renderer::new(self.scene, &self.mesh);
+        // Frames through a view plan built once (about one ray-cast image), gathered and
+        // handed to the sink on a frame thread while the solve goes on.
+        let start = Instant::now();
+        let frames = (self.config.snapshot_every > 0).then(|| Frames::new(&renderer, None));
+        let plan_seconds = start.elapsed().as_secs_f64();
+        let mut frame_error = None;
+        let solution = match &frames {
+            Some(frames) => {
+                let sink = |shots: u64, image: Image| {
+                    if let Err(e) = sink(shots, image) {
+                        frame_error.get_or_insert(e);
+                        cancel.cancel();
+                    }
+                };
+                with_frame_thread(frames, backlog, cancel, sink, |feed| {
+                    self.run_solver(&mut Watching { watch: &mut *watch, frames: Some(feed) }, cancel)
+                })
+            }
+            None => self.run_solver(&mut Watching { watch: &mut *watch, frames: None }, cancel),
+        };
+        watch.solved(&solution.stats);
+        if let Some(e) = frame_error {
+            return Err(Stopped::Frame(e));
+        }
+        ended(&solution.stats)?;
+        let start = Instant::now();
+        let image = match &frames {
+            Some(frames) => frames.final_image(&solution.receiver_radiosity),
+            None => renderer.render(&solution.receiver_radiosity, None),
+        };
+        let render_seconds = plan_seconds + start.elapsed().as_secs_f64();
+        Ok(Rendered { solution, image, render_seconds })
+    }
+
+    /// The solution as patch JSON (`docs/patches-json.md`).
+    pub fn patches_json(&self, solution: &Solution) -> serde_json::Result<Vec<u8>> {
+        serde_json::to_vec(&PatchesJson::new(self.scene, &self.mesh, solution))
+    }
+
+    fn run_solver(&self, observer: &mut dyn Observer, cancel: &Cancel) -> Solution {
+        Solver::new(self.scene, &self.mesh).run(&self.config, observer, cancel)
+    }
+}
+
+/// Whether a solve that stopped with `stats` has a result to show.
+fn ended<E>(stats: &SolveStats) -> Result<(), Stopped<E>> {
+    if stats.stop == Stop::Cancelled {
+        return Err(Stopped::Cancelled);
+    }
+    match stats.divergence() {
+        Some(message) => Err(Stopped::Diverged(message)),
+        None => Ok(()),
+    }
+}
+
+/// The solver's observer for a run: progress to the caller's [`Watch`], snapshots to
+/// the frames.
+struct Watching<'w, 'f> {
+    watch: &'w mut dyn Watch,
+    frames: Option<&'f mut dyn Observer>,
+}
+
+impl Observer for Watching<'_, '_> {
+    fn progress(&mut self, progress: &Progress) {
+        self.watch.progress(progress);
+    }
+
+    fn snapshot(&mut self, shots: u64, solver: &Solver) {
+        if let Some(frames) = &mut self.frames {
+            frames.snapshot(shots, solver);
+        }
+    }
+}
