@@ -146,24 +146,20 @@ mod tests {
         assert_eq!(solution.stats.shots, 20);
         let shots: Vec<u64> = got.iter().map(|(s, _)| *s).collect();
         assert_eq!(shots, [3, 6, 9, 12, 15, 18]);
-        // The same frames as the seed's way: ray cast on the solving thread.
+        // The same frames as the seed's way, ray cast on the solving thread; with the
+        // ambient estimate too.
         let mesh = Mesh::new(&scene);
-        let renderer = Renderer::new(&scene, &mesh);
-        let mut cast = Vec::new();
-        let mut observer =
-            FrameObserver::with_frames(Frames::ray_cast(&renderer, None), |s, image| cast.push((s, image)));
-        Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut observer, &Cancel::new());
-        assert_eq!(got, cast);
-        // With the ambient estimate too.
-        let mut ambient = scene.clone();
-        ambient.camera.add_ambient = true;
-        let (got, _) = threaded(&ambient, Backlog::Wait, &Cancel::new(), |_, _| {});
-        let renderer = Renderer::new(&ambient, &mesh);
-        let mut cast = Vec::new();
-        let mut observer =
-            FrameObserver::with_frames(Frames::ray_cast(&renderer, None), |s, image| cast.push((s, image)));
-        Solver::new(&ambient, &mesh).run(&SolveConfig::from_scene(&ambient), &mut observer, &Cancel::new());
-        assert_eq!(got, cast);
+        for add_ambient in [false, true] {
+            let mut scene = scene.clone();
+            scene.camera.add_ambient = add_ambient;
+            let (got, _) = threaded(&scene, Backlog::Wait, &Cancel::new(), |_, _| {});
+            let renderer = Renderer::new(&scene, &mesh);
+            let mut cast = Vec::new();
+            let mut observer =
+                FrameObserver::with_frames(Frames::ray_cast(&renderer, None), |s, image| cast.push((s, image)));
+            Solver::new(&scene, &mesh).run(&SolveConfig::from_scene(&scene), &mut observer, &Cancel::new());
+            assert_eq!(got, cast, "add_ambient {add_ambient}");
+        }
     }
 
     #[test]

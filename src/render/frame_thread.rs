@@ -318,18 +318,8 @@ where
 mod tests {
     use super::*;
     use crate::mesh::Mesh;
+    use crate::render::frames::tests::room;
     use crate::render::Renderer;
-    use crate::scene::{Limits, Scene};
-
-    fn room() -> Scene {
-        let src = "gn_material white radiosity reflect 0.7 0.7 0.7 shade gouraud\n\
-             gn_material lamp radiosity reflect 0 0 0 emission 8 8 8\n\
-             gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 4 4 material white\n\
-             gn_model lamp recsurface {{0.4 0.99 0.4} {0.6 0.99 0.4} {0.4 0.99 0.6}} material lamp\n\
-             gn_camera cam eye 0.5 0.6 -1.2 lookat 0.5 0.4 0.5 fov 50 size 20 15 iteration 1\n\
-             gn_render cam\n";
-        Scene::from_script(src, &Limits::default()).unwrap()
-    }
 
     /// Frame `shots` of the test: every receiver at `shots`.
     fn frame(mesh: &Mesh, shots: u64) -> Vec<DVec3> {

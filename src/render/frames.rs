@@ -78,13 +78,13 @@ impl<'a> Frames<'a> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::mesh::Mesh;
     use crate::scene::{Limits, Scene};
 
-    /// A lit room of flat and Gouraud walls, one with elements.
-    fn room() -> Scene {
+    /// A lit room of flat and Gouraud walls, one with elements, and a frame every shot.
+    pub(crate) fn room() -> Scene {
         let src = "gn_material white radiosity reflect 0.7 0.7 0.7 shade gouraud\n\
              gn_material lamp radiosity reflect 0 0 0 emission 8 8 8\n\
              gn_model floor recsurface {{0 0 0} {0 0 1} {1 0 0}} subdivide 6 6 material white\n\

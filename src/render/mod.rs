@@ -4,7 +4,8 @@
 //! interpolated vertex radiosities (Gouraud) colour the sample. Samples are averaged in linear radiosity, then mapped for display
 //! (see [`display`]).
 //!
-//! Pure: nothing here touches files. The writers take any `impl Write`.
+//! Pure: nothing here touches files. The writers take any `impl Write`. Nothing here
+//! knows the solver: images and frames are drawn from plain radiosity slices.
 
 pub mod camera;
 pub mod display;

@@ -1,6 +1,7 @@
 //! The blocking worker pool: plain threads, never the async runtime's. Each claims a job,
-//! solves it, renders its frames and final image, encodes them, and hands the bytes to
-//! the store; the API only serves stored bytes.
+//! runs it through the [`pipeline`](crate::pipeline) (solve, frames, final image, patch
+//! JSON), encodes the images, and hands the bytes to the store; the API only serves
+//! stored bytes.
 
 use std::convert::Infallible;
 use std::panic::{catch_unwind, AssertUnwindSafe};

@@ -9,6 +9,7 @@
 //! cannot overwrite the rerun.
 
 pub mod postgres;
+pub mod rows;
 pub mod runs;
 pub mod sqlite;
 pub mod state;

@@ -9,6 +9,7 @@ use std::time::Duration;
 use ::postgres::{Client, NoTls, Row, Transaction};
 use uuid::Uuid;
 
+use super::rows::{self, JobRow, COLUMNS};
 use super::runs::{finish_status, lost_run, LostRun};
 use super::state::{transition, Effect, Event};
 use super::*;
@@ -51,10 +52,6 @@ CREATE TABLE IF NOT EXISTS gnrad_artifacts (
 );
 ";
 
-const COLUMNS: &str = "seq, id, status, created_ms, started_ms, finished_ms, shots, max_shots, unshot, fraction, \
-    eta_s, frames, error_code, error_message, version, cancel_requested, attempts, node, surfaces, patches, width, \
-    height, output, threshold";
-
 /// `NOW()` in Unix milliseconds, in SQL.
 const NOW_MS: &str = "(EXTRACT(EPOCH FROM clock_timestamp()) * 1000)::BIGINT";
 
@@ -70,40 +67,37 @@ impl From<::postgres::Error> for StoreError {
     }
 }
 
+/// A row of [`COLUMNS`] in PostgreSQL's types.
+struct PgRow<'r>(&'r Row);
+
+impl JobRow for PgRow<'_> {
+    fn opt_int(&self, column: usize) -> Result<Option<i64>, StoreError> {
+        Ok(self.0.try_get(column)?)
+    }
+
+    fn opt_small(&self, column: usize) -> Result<Option<i64>, StoreError> {
+        Ok(self.0.try_get::<_, Option<i32>>(column)?.map(i64::from))
+    }
+
+    fn opt_float(&self, column: usize) -> Result<Option<f64>, StoreError> {
+        Ok(self.0.try_get(column)?)
+    }
+
+    fn opt_text(&self, column: usize) -> Result<Option<String>, StoreError> {
+        Ok(self.0.try_get(column)?)
+    }
+
+    fn flag(&self, column: usize) -> Result<bool, StoreError> {
+        Ok(self.0.try_get(column)?)
+    }
+
+    fn id(&self, column: usize) -> Result<JobId, StoreError> {
+        Ok(self.0.try_get(column)?)
+    }
+}
+
 fn record(row: &Row) -> Result<JobRecord, StoreError> {
-    let status: String = row.try_get(2)?;
-    let status = Status::parse(&status).ok_or_else(|| StoreError::Corrupt(format!("status {status}")))?;
-    let error_code: Option<String> = row.try_get(12)?;
-    let error_message: Option<String> = row.try_get(13)?;
-    Ok(JobRecord {
-        seq: row.try_get::<_, i64>(0)? as u64,
-        id: row.try_get(1)?,
-        status,
-        created_at: from_millis(row.try_get(3)?),
-        started_at: row.try_get::<_, Option<i64>>(4)?.map(from_millis),
-        finished_at: row.try_get::<_, Option<i64>>(5)?.map(from_millis),
-        progress: JobProgress {
-            shots: row.try_get::<_, i64>(6)? as u64,
-            max_shots: row.try_get::<_, i64>(7)? as u64,
-            unshot_fraction: row.try_get(8)?,
-            fraction: row.try_get(9)?,
-            eta_s: row.try_get(10)?,
-        },
-        frames: frames_from_text(&row.try_get::<_, String>(11)?)?,
-        error: error_code.map(|code| JobError { code, message: error_message.unwrap_or_default() }),
-        version: row.try_get::<_, i64>(14)? as u64,
-        cancel_requested: row.try_get(15)?,
-        attempts: row.try_get::<_, i32>(16)? as u32,
-        node: row.try_get(17)?,
-        scene: SceneSummary {
-            surfaces: row.try_get::<_, i64>(18)? as u64,
-            patches: row.try_get::<_, i64>(19)? as u64,
-            width: row.try_get::<_, i32>(20)? as u32,
-            height: row.try_get::<_, i32>(21)? as u32,
-            output: row.try_get(22)?,
-            threshold: row.try_get(23)?,
-        },
-    })
+    rows::record(&PgRow(row))
 }
 
 fn get_in(tx: &mut Transaction, id: Uuid) -> Result<Option<JobRecord>, StoreError> {
@@ -406,21 +400,15 @@ impl Backend for PostgresBackend {
         self.with(|c| {
             let before = before.map_or(i64::MAX, |b| b.min(i64::MAX as u64) as i64);
             let status = status.map(Status::as_str);
-            let rows = c.query(
+            let found = c.query(
                 &format!(
                     "SELECT {COLUMNS} FROM gnrad_jobs WHERE seq < $1 AND ($2::TEXT IS NULL OR status = $2)
                      ORDER BY seq DESC LIMIT $3"
                 ),
                 &[&before, &status, &(limit as i64 + 1)],
             )?;
-            let mut page = rows.iter().map(record).collect::<Result<Vec<_>, _>>()?;
-            let next = if page.len() > limit {
-                page.truncate(limit);
-                page.last().map(|r| r.seq)
-            } else {
-                None
-            };
-            Ok((page, next))
+            let records = found.iter().map(record).collect::<Result<Vec<_>, _>>()?;
+            Ok(rows::page(records, limit))
         })
     }
 

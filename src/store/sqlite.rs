@@ -8,6 +8,7 @@ use std::time::{Duration, SystemTime};
 use rusqlite::{params, Connection, OptionalExtension, Row, TransactionBehavior};
 use uuid::Uuid;
 
+use super::rows::{self, JobRow, COLUMNS};
 use super::runs::{finish_status, lost_run, LostRun};
 use super::state::{transition, Effect, Event};
 use super::*;
@@ -50,11 +51,6 @@ CREATE TABLE IF NOT EXISTS artifacts (
 );
 ";
 
-/// The columns `record` reads, in order.
-const COLUMNS: &str = "seq, id, status, created_ms, started_ms, finished_ms, shots, max_shots, unshot, fraction, \
-    eta_s, frames, error_code, error_message, version, cancel_requested, attempts, node, surfaces, patches, width, \
-    height, output, threshold";
-
 pub struct SqliteBackend {
     conn: Mutex<Connection>,
 }
@@ -73,48 +69,40 @@ fn now_ms() -> i64 {
     to_millis(SystemTime::now())
 }
 
+/// A row of [`COLUMNS`]: SQLite keeps every integer as 64 bits, flags as 0 or 1, ids
+/// as text.
+struct SqliteRow<'r, 's>(&'r Row<'s>);
+
+impl JobRow for SqliteRow<'_, '_> {
+    fn opt_int(&self, column: usize) -> Result<Option<i64>, StoreError> {
+        Ok(self.0.get(column)?)
+    }
+
+    fn opt_small(&self, column: usize) -> Result<Option<i64>, StoreError> {
+        self.opt_int(column)
+    }
+
+    fn opt_float(&self, column: usize) -> Result<Option<f64>, StoreError> {
+        Ok(self.0.get(column)?)
+    }
+
+    fn opt_text(&self, column: usize) -> Result<Option<String>, StoreError> {
+        Ok(self.0.get(column)?)
+    }
+
+    fn flag(&self, column: usize) -> Result<bool, StoreError> {
+        Ok(self.int(column)? != 0)
+    }
+
+    fn id(&self, column: usize) -> Result<JobId, StoreError> {
+        let id = self.text(column)?;
+        Uuid::parse_str(&id).map_err(|_| StoreError::Corrupt(format!("job id {id}")))
+    }
+}
+
+/// For `query_row` and `query_map`, whose closures answer in rusqlite's errors.
 fn record(row: &Row) -> rusqlite::Result<Result<JobRecord, StoreError>> {
-    let id: String = row.get(1)?;
-    let status: String = row.get(2)?;
-    let frames: String = row.get(11)?;
-    let error_code: Option<String> = row.get(12)?;
-    let error_message: Option<String> = row.get(13)?;
-    let (Ok(id), Some(status)) = (Uuid::parse_str(&id), Status::parse(&status)) else {
-        return Ok(Err(StoreError::Corrupt(format!("job row {id} with status {status}"))));
-    };
-    let frames = match frames_from_text(&frames) {
-        Ok(f) => f,
-        Err(e) => return Ok(Err(e)),
-    };
-    Ok(Ok(JobRecord {
-        seq: row.get::<_, i64>(0)? as u64,
-        id,
-        status,
-        created_at: from_millis(row.get(3)?),
-        started_at: row.get::<_, Option<i64>>(4)?.map(from_millis),
-        finished_at: row.get::<_, Option<i64>>(5)?.map(from_millis),
-        progress: JobProgress {
-            shots: row.get::<_, i64>(6)? as u64,
-            max_shots: row.get::<_, i64>(7)? as u64,
-            unshot_fraction: row.get(8)?,
-            fraction: row.get(9)?,
-            eta_s: row.get(10)?,
-        },
-        frames,
-        error: error_code.map(|code| JobError { code, message: error_message.unwrap_or_default() }),
-        version: row.get::<_, i64>(14)? as u64,
-        cancel_requested: row.get::<_, i64>(15)? != 0,
-        attempts: row.get::<_, i64>(16)? as u32,
-        node: row.get(17)?,
-        scene: SceneSummary {
-            surfaces: row.get::<_, i64>(18)? as u64,
-            patches: row.get::<_, i64>(19)? as u64,
-            width: row.get::<_, i64>(20)? as u32,
-            height: row.get::<_, i64>(21)? as u32,
-            output: row.get(22)?,
-            threshold: row.get(23)?,
-        },
-    }))
+    Ok(rows::record(&SqliteRow(row)))
 }
 
 fn get_in(conn: &Connection, id: &str) -> Result<Option<JobRecord>, StoreError> {
@@ -390,18 +378,12 @@ impl Backend for SqliteBackend {
         );
         let mut stmt = conn.prepare(&sql)?;
         let before = before.map_or(i64::MAX, |b| b.min(i64::MAX as u64) as i64);
-        let rows = stmt.query_map(params![before, status.map(Status::as_str), limit as i64 + 1], record)?;
-        let mut page = Vec::new();
-        for row in rows {
-            page.push(row??);
+        let found = stmt.query_map(params![before, status.map(Status::as_str), limit as i64 + 1], record)?;
+        let mut records = Vec::new();
+        for row in found {
+            records.push(row??);
         }
-        let next = if page.len() > limit {
-            page.truncate(limit);
-            page.last().map(|r| r.seq)
-        } else {
-            None
-        };
-        Ok((page, next))
+        Ok(rows::page(records, limit))
     }
 
     fn counts(&self) -> Result<Counts, StoreError> {
