@@ -2,7 +2,8 @@
 //! This reads every `src/**/*.rs`, collects the top-level modules it reaches through
 //! `crate::` paths (in `use` lines, in paths in code and in doc links alike, `crate::{a,
 //! b}` groups included) and through `super::` paths that climb out of its module, and
-//! fails on any that is not in a lower layer than its own.
+//! fails on any that is not in a lower layer than its own. It also holds that only the
+//! wire layers (`export`, `service`) serialise their types.
 
 use std::path::{Path, PathBuf};
 
@@ -183,6 +184,34 @@ fn every_import_runs_down_the_layers() {
     }
     assert!(files.len() > 20, "found only {} files in {}", files.len(), src.display());
     assert!(violations.is_empty(), "imports against the layer order:\n{}", violations.join("\n"));
+}
+
+/// The modules whose types go on the wire; no other type is serialised.
+const WIRE_MODULES: &[&str] = &["export", "service"];
+
+#[test]
+fn only_the_wire_layers_serialise() {
+    let src = src_dir();
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    let serialised: Vec<String> = files
+        .iter()
+        .filter(|file| {
+            let module = module_path(file.strip_prefix(&src).expect("below src/"));
+            module.first().is_some_and(|m| !WIRE_MODULES.contains(&m.as_str()))
+        })
+        .flat_map(|file| {
+            let source = std::fs::read_to_string(file).expect("a readable source file");
+            let name = file.strip_prefix(&src).expect("below src/").display().to_string();
+            source
+                .lines()
+                .enumerate()
+                .filter(|(_, line)| line.contains("Serialize"))
+                .map(|(k, line)| format!("src/{name}:{}: {}", k + 1, line.trim()))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert!(serialised.is_empty(), "domain types serialised outside {WIRE_MODULES:?}:\n{}", serialised.join("\n"));
 }
 
 #[test]
