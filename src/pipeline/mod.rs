@@ -29,7 +29,7 @@ pub trait Watch {
 
 impl Watch for () {}
 
-/// Why a run made no image.
+/// Why a run has no result.
 #[derive(Debug, PartialEq)]
 pub enum Stopped<E = Infallible> {
     /// The frame sink failed (and the solve was cancelled for it): its first error.
