@@ -7,7 +7,8 @@ mod common;
 use common::solve::{base_with_line, cornell, errors, mesh_and_solve, scene, Receivers, BASE};
 use glam::DVec3;
 use gnrad::mesh::Mesh;
-use gnrad::render::{self, FrameObserver, Renderer};
+use gnrad::pipeline::FrameObserver;
+use gnrad::render::{self, Renderer};
 use gnrad::scene::{Limits, Scene};
 use gnrad::solve::{Cancel, SolveConfig, Solver};
 

@@ -6,8 +6,9 @@ mod common;
 use common::solve::{corner_parallel, load, scene, shipped_scene, shipped_scenes};
 use glam::DVec3;
 use gnrad::mesh::Mesh;
+use gnrad::pipeline::FrameObserver;
 use gnrad::render::frames::Frames;
-use gnrad::render::{self, display, encode_png, frame_name, read_ppm, write_ppm, FrameObserver, Image, Renderer};
+use gnrad::render::{self, display, encode_png, frame_name, read_ppm, write_ppm, Image, Renderer};
 use gnrad::solve::{solve, Cancel, SolveConfig, Solver};
 
 /// A small lit room: a flat floor and a Gouraud back wall under a lamp, frames every 3

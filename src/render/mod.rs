@@ -4,10 +4,12 @@
 //! interpolated vertex radiosities (Gouraud) colour the sample. Samples are averaged in linear radiosity, then mapped for display
 //! (see [`display`]).
 //!
-//! Pure: nothing here touches files. The writers take any `impl Write`.
+//! Pure: nothing here touches files. The writers take any `impl Write`. Nothing here
+//! knows the solver: images and frames are drawn from plain radiosity slices.
 
 pub mod camera;
 pub mod display;
+pub mod frame_thread;
 pub mod frames;
 pub mod plan;
 pub mod raster;
@@ -21,7 +23,8 @@ use crate::mesh::Mesh;
 use crate::scene::Scene;
 
 pub use camera::PinholeCamera;
-pub use frames::{frame_name, FrameObserver};
+pub use frame_thread::Backlog;
+pub use frames::{frame_name, Frames};
 pub use plan::ViewPlan;
 pub use raster::{
     decode_png, encode_png, encode_png_fast, read_ppm, write_frame, write_image, write_ppm, Format, Image, ImageError,
