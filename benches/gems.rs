@@ -3,7 +3,7 @@
 //! figures; on a shared machine compare ratios within one run (each timed solve is the
 //! best of `--runs`, default 3).
 //!
-//!     cargo bench --bench gems                    # elements, frames, scaling (minutes)
+//!     cargo bench --bench gems                    # memory, elements, scaling, frames (minutes)
 //!     cargo bench --bench gems -- elements        # the rooms re-expressed with elements
 //!     cargo bench --bench gems -- layouts         # the 2k room in other layouts of ~2k elements
 //!     cargo bench --bench gems -- given           # the 2k and 10k rooms as given (plain)
@@ -276,8 +276,8 @@ fn relayout(src: &str, prefix: &str, from: &str, to: &str) -> String {
 /// the block faces' light is the floor's, undiluted: how the faces converge at their feet.
 /// The 2k room's patches with its elements cut in 1, 2 and 4 each way, and only the
 /// floor's or only the blocks', against the same scene with 4 times the patches and 8
-/// times the elements each way (about 1.7 cm), solved to 1e-4 (session 14: within 0.3%
-/// of one with twice those elements each way). Per cent per face.
+/// times the elements each way (about 1.7 cm), solved to 1e-4 (itself within 0.3% of
+/// one with twice those elements each way). Per cent per face.
 fn feet() {
     println!("== The blocks on the floor, without walls and ceiling: the faces' light from the floor");
     let walls = ["ceiling", "left", "back", "right"];
@@ -491,7 +491,8 @@ fn frames(runs: usize) {
         Solver::new(&scene, &mesh).run(config, observer, &Cancel::new()).stats.seconds
     };
     // What the service does is a frame thread with `Backlog::Skip` (`gnrad render`:
-    // `Backlog::Wait`); "before" is how frames were made until then.
+    // `Backlog::Wait`); the cases labelled "before" ray cast each frame on the solving
+    // thread, for comparison.
     type Case<'a> = (&'static str, Box<dyn FnMut() -> (f64, usize) + 'a>);
     let threaded = |frames, backlog, progress| threaded(frames, backlog, progress, &run, &snap);
     let mut cases: Vec<Case> = vec![
@@ -780,7 +781,7 @@ fn file(path: &str, runs: usize, reference: &Option<HashMap<String, f64>>) {
 }
 
 /// `map A.gn B.gn SURFACE`: where two solves of the same geometry differ on a surface
-/// (session 6 found the 2k room's floor error this way, at the blocks' edges). Per
+/// (such as a floor's error at the blocks' edges). Per
 /// element of A (rows along P0->P2, top row last), its radiosity less the mean of B's
 /// elements whose centres it holds, in per cent of B's surface mean; then B's means.
 fn map(a: &str, b: &str, name: &str) {

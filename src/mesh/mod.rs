@@ -9,13 +9,15 @@
 //! along P0->P2, is `first_patch + j*U + i`; vertex (i, j) is `first_vertex + j*(U+1) + i`.
 //!
 //! Elements: the surface's element grid is (U*M) x (V*N) cells; element (i, j) lies in
-//! patch (i / M, j / N), and elements are numbered patch by patch (`SurfaceMesh::element`). Patches shoot; elements receive (substructuring, Cohen et al.
-//! 1986). A surface without `elements` receives at its patch centres, as the seed did: one
-//! receiver per patch, receiver (i, j) = patch (i, j). A surface with `elements` receives
-//! at its element vertices (Wallace, Elmquist and Haines 1989): (U*M + 1) x (V*N + 1)
-//! receivers, receiver (i, j) at (s, t) = (i / (U*M), j / (V*N)); an element's radiosity
-//! is the mean of its four vertices' and a patch's the mean of its elements'. Receivers are
-//! numbered `first_receiver + j * cols + i`.
+//! patch (i / M, j / N), and elements are numbered patch by patch (`SurfaceMesh::element`).
+//! Patches shoot; elements receive (substructuring, Cohen et al. 1986). A surface without
+//! `elements` receives at its patch centres: one receiver per patch, receiver (i, j) =
+//! patch (i, j). A surface with `elements` receives at its element centres, (U*M) x (V*N)
+//! receivers, or with `receivers vertices` at its element vertices (Wallace, Elmquist and
+//! Haines 1989): (U*M + 1) x (V*N + 1) receivers, receiver (i, j) at (s, t) =
+//! (i / (U*M), j / (V*N)), an element's radiosity the mean of its four vertices'. A
+//! patch's radiosity is the mean of its elements'. Receivers are numbered
+//! `first_receiver + j * cols + i`.
 
 use glam::DVec3;
 
@@ -32,8 +34,8 @@ pub const EDGE_INSET: f64 = 1e-4;
 /// patch's corner) leave this fraction of a cell inside it. The surface across the seam
 /// may stand a hair in front of this one's plane (the Gems room's blocks are rounded to
 /// 0.04 mm: the top of the short block overhangs a face by 0.2 mm), and rays from the
-/// seam itself then pass under that rim: the face's top row of plain patches lost most
-/// of the light from the ceiling and the left wall.
+/// seam itself would pass under that rim, so that the face's top row of plain patches
+/// would lose most of the light from the ceiling and the left wall.
 pub const RAY_EDGE_INSET: f64 = 0.125;
 
 /// One surface's place in the mesh.
@@ -51,7 +53,7 @@ pub struct SurfaceMesh {
     /// Elements per patch along P0->P1 and P0->P2 (`[1, 1]` without `elements`).
     pub elements: [u32; 2],
     /// The surface has `elements`: its receivers cast their shadow rays to points
-    /// spread over the shooter (not from their corners to its centre, the seed's rule).
+    /// spread over the shooter (not from their corners to its centre, as without).
     pub has_elements: bool,
     /// The surface receives at its element vertices (`receivers vertices`), not at its
     /// element centres.

@@ -1,4 +1,4 @@
-//! Ray-cast images of a radiosity solution, as the seed's viewer made them: a primary
+//! Ray-cast images of a radiosity solution, as the seed's viewer makes them: a primary
 //! ray finds the nearest surface, the hit's (s, t) on the parallelogram picks the patch
 //! (or, given per-receiver radiosity, the element), and its radiosity (flat) or its
 //! interpolated vertex radiosities (Gouraud) colour the sample. Samples are averaged in linear radiosity, then mapped for display
@@ -76,7 +76,7 @@ impl<'a> Renderer<'a> {
     /// Renders `radiosity` at the camera's size, or at `size`. `radiosity` has one value
     /// per patch (`Solution::radiosity`: patch resolution) or one per receiver
     /// (`Solution::receiver_radiosity`: element resolution, flat per element and Gouraud
-    /// from the element vertices); the two counts differ whenever a surface has
+    /// from the element grid's vertices); the two counts differ whenever a surface has
     /// `elements`, and mean the same otherwise.
     ///
     /// Each pixel averages `samples x samples` stratified samples (one per cell of an

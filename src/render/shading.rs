@@ -4,9 +4,10 @@
 //! The cells are what the radiosity given is per: patches, for one value per patch (each
 //! vertex then the mean of the patches sharing it, the seed's rule, `Mesh::vertex_means`);
 //! or, for one value per receiver (`Solution::receiver_radiosity`), the elements of
-//! surfaces with `elements` (whose vertices are the receivers themselves: Gouraud values
-//! come straight from the solve, and an element's flat value is the mean of its four) and
-//! the patches of the others.
+//! surfaces with `elements` and the patches of the others. With centre receivers each
+//! cell's value is its receiver's and each vertex the mean of the cells around it; with
+//! vertex receivers the vertices are the receivers themselves (Gouraud values come
+//! straight from the solve) and a cell's flat value is the mean of its four.
 
 use glam::DVec3;
 

@@ -49,7 +49,7 @@ pub struct Scene {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Shade {
-    /// Each patch one colour, as the seed did by default.
+    /// Each patch one colour (the default).
     Flat,
     /// Vertex radiosities interpolated bilinearly across each patch.
     Gouraud,
@@ -75,8 +75,9 @@ pub struct Surface {
     pub corners: [DVec3; 3],
     /// Cells along p0 -> p1 and along p0 -> p2, each >= 1.
     pub subdivide: [u32; 2],
-    /// `elements M N`: each patch split into M x N elements that receive light at their
-    /// vertices. `None`: each patch is one element, receiving at its centre.
+    /// `elements M N`: each patch split into M x N elements that receive light (at their
+    /// centres, or their vertices: `vertex_receivers`). `None`: each patch is one
+    /// element, receiving at its centre.
     pub elements: Option<[u32; 2]>,
     /// With `elements`: light is received at the element vertices (`receivers
     /// vertices`), not at the element centres (the default).
