@@ -1,7 +1,8 @@
 //! View plans: the camera does not move during a solve, so what every sample of its image
 //! hits (a flat cell, or a Gouraud cell's four vertices and the bilinear weights of the
 //! point) is found once, by ray casting, and every later image of the same view is a
-//! gather over the radiosity: a millisecond or two instead of a ray cast per sample.
+//! gather over the radiosity, a small fraction of a ray cast per sample (`cargo bench
+//! --bench gems -- frames` prints both).
 //!
 //! Per pixel the plan keeps its samples' shading values merged into one weighted sum (a
 //! few terms: the vertices of the cells its samples fall in, each weight the sum of the

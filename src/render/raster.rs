@@ -99,9 +99,9 @@ pub fn encode_png(image: &Image) -> Result<Vec<u8>, ImageError> {
     encode_png_with(image, CompressionType::default(), FilterType::default())
 }
 
-/// Encodes a PNG (8-bit RGB) favouring speed: fast deflate and the `Up` filter, about
-/// 40% faster than [`encode_png`] for files about 20% larger. For intermediate frames,
-/// which are encoded while the solve runs.
+/// Encodes a PNG (8-bit RGB) favouring speed: fast deflate and the `Up` filter, faster
+/// than [`encode_png`] for somewhat larger files (`cargo bench --bench gems -- frames`
+/// prints both times). For intermediate frames, which are encoded while the solve runs.
 pub fn encode_png_fast(image: &Image) -> Result<Vec<u8>, ImageError> {
     use image::codecs::png::{CompressionType, FilterType};
     encode_png_with(image, CompressionType::Fast, FilterType::Up)
