@@ -2,67 +2,35 @@
 //! and the embedded lists against the files they embed. The page itself is driven in a
 //! browser by scripts/browser-test.sh.
 
-use std::collections::BTreeSet;
-use std::time::Duration;
+mod common;
 
+use std::collections::BTreeSet;
+
+use common::http::{parse_json as json, Headers};
+use common::{fresh_config, Server};
 use gnrad::service::web::{self, ASSETS, SCENES};
-use gnrad::service::{self, Config};
-use reqwest::header::{HeaderMap, CONTENT_TYPE};
-use reqwest::{Client, StatusCode};
-use serde_json::Value;
-use tokio::sync::oneshot;
+use gnrad::service::Config;
 
 const TOKEN: &str = "web-test-token";
 
-struct Server {
-    base: String,
-    client: Client,
-    stop: Option<oneshot::Sender<()>>,
-    done: Option<tokio::task::JoinHandle<anyhow::Result<()>>>,
+/// A server that requires a token on /v1, with a store of its own.
+async fn start() -> Server {
+    Server::start(Config { workers: 1, token: Some(TOKEN.into()), ..fresh_config("web-test") }).await
 }
 
-impl Server {
-    /// A server that requires a token on /v1, with a store of its own.
-    async fn start() -> Server {
-        let data_dir = std::env::temp_dir().join(format!("gnrad-web-test-{}", uuid::Uuid::new_v4()));
-        let config = Config { workers: 1, token: Some(TOKEN.into()), data_dir, ..Config::default() };
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let base = format!("http://{}", listener.local_addr().unwrap());
-        let (stop, stopped) = oneshot::channel::<()>();
-        let done = tokio::spawn(service::serve(listener, config, async {
-            let _ = stopped.await;
-        }));
-        Server { base, client: Client::new(), stop: Some(stop), done: Some(done) }
+/// GET `path`, with the token or without: (status, headers, body).
+async fn get(server: &Server, path: &str, token: Option<&str>) -> (u16, Headers, Vec<u8>) {
+    let mut request = server.get(path);
+    if let Some(token) = token {
+        request = request.bearer_auth(token);
     }
-
-    /// GET without a token: (status, headers, body).
-    async fn get(&self, path: &str) -> (StatusCode, HeaderMap, Vec<u8>) {
-        let r = self.client.get(format!("{}{path}", self.base)).send().await.unwrap();
-        (r.status(), r.headers().clone(), r.bytes().await.unwrap().to_vec())
-    }
-
-    /// GET with the token.
-    async fn get_v1(&self, path: &str) -> (StatusCode, HeaderMap, Vec<u8>) {
-        let r = self.client.get(format!("{}{path}", self.base)).bearer_auth(TOKEN).send().await.unwrap();
-        (r.status(), r.headers().clone(), r.bytes().await.unwrap().to_vec())
-    }
-
-    async fn stop(mut self) {
-        if let Some(stop) = self.stop.take() {
-            let _ = stop.send(());
-        }
-        if let Some(done) = self.done.take() {
-            tokio::time::timeout(Duration::from_secs(20), done).await.expect("server stops promptly").unwrap().unwrap();
-        }
-    }
+    let r = request.send().await.unwrap();
+    let (status, headers) = (r.status(), r.headers().clone());
+    (status, headers, r.bytes().await.unwrap())
 }
 
-fn content_type(h: &HeaderMap) -> &str {
-    h.get(CONTENT_TYPE).and_then(|v| v.to_str().ok()).unwrap_or("")
-}
-
-fn json(body: &[u8]) -> Value {
-    serde_json::from_slice(body).unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(body)))
+fn content_type(h: &Headers) -> &str {
+    h.get("content-type").unwrap_or("")
 }
 
 /// `scenes/*.gn`, as (name, text), sorted by name.
@@ -131,19 +99,19 @@ fn the_embedded_assets_are_exactly_the_web_directory_and_everything_they_load_is
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_page_and_its_assets_are_public_even_with_a_token() {
-    let server = Server::start().await;
+    let server = start().await;
     // The API itself wants the token...
-    let (status, _, _) = server.get("/v1/jobs").await;
-    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    let (status, _, _) = get(&server, "/v1/jobs", None).await;
+    assert_eq!(status, 401);
 
     // ...the page does not.
-    let (status, headers, body) = server.get("/").await;
-    assert_eq!(status, StatusCode::OK);
+    let (status, headers, body) = get(&server, "/", None).await;
+    assert_eq!(status, 200);
     assert_eq!(content_type(&headers), "text/html; charset=utf-8");
     let html = String::from_utf8(body).unwrap();
     assert_eq!(html, web::INDEX_HTML);
     assert!(html.contains(r#"<script type="module" src="/web/app.js">"#));
-    let csp = headers["content-security-policy"].to_str().unwrap();
+    let csp = headers.get("content-security-policy").unwrap();
     assert!(csp.contains("default-src 'self'") && csp.contains("img-src 'self' blob:"), "{csp}");
     // Nothing from elsewhere: every URL in the page is this server's.
     for needle in ["http://", "https://", "//cdn", "@import"] {
@@ -151,10 +119,10 @@ async fn the_page_and_its_assets_are_public_even_with_a_token() {
     }
 
     for (name, media, bytes) in ASSETS {
-        let (status, headers, body) = server.get(&format!("/web/{name}")).await;
-        assert_eq!(status, StatusCode::OK, "{name}");
+        let (status, headers, body) = get(&server, &format!("/web/{name}"), None).await;
+        assert_eq!(status, 200, "{name}");
         assert_eq!(content_type(&headers), *media, "{name}");
-        assert_eq!(headers["x-content-type-options"], "nosniff");
+        assert_eq!(headers.get("x-content-type-options"), Some("nosniff"));
         assert_eq!(body, *bytes, "{name}");
         if name.ends_with(".js") || name.ends_with(".css") {
             // (The SVG namespace is a name, not a fetch.)
@@ -165,8 +133,8 @@ async fn the_page_and_its_assets_are_public_even_with_a_token() {
 
     // Anything else under /web is a problem+json 404, whatever the path tries.
     for path in ["/web/nope.js", "/web/index.html", "/web/..%2FCargo.toml", "/web/%2E%2E%2Fsrc%2Fmain.rs", "/web/"] {
-        let (status, headers, body) = server.get(path).await;
-        assert_eq!(status, StatusCode::NOT_FOUND, "{path}");
+        let (status, headers, body) = get(&server, path, None).await;
+        assert_eq!(status, 404, "{path}");
         assert_eq!(content_type(&headers), "application/problem+json", "{path}");
         assert_eq!(json(&body)["code"], "not_found", "{path}");
     }
@@ -175,15 +143,15 @@ async fn the_page_and_its_assets_are_public_even_with_a_token() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_scenes_are_listed_and_served_by_name_behind_the_token() {
-    let server = Server::start().await;
+    let server = start().await;
     for path in ["/v1/scenes", "/v1/scenes/cornell"] {
-        let (status, headers, _) = server.get(path).await;
-        assert_eq!(status, StatusCode::UNAUTHORIZED, "{path}");
+        let (status, headers, _) = get(&server, path, None).await;
+        assert_eq!(status, 401, "{path}");
         assert_eq!(content_type(&headers), "application/problem+json");
     }
 
-    let (status, headers, body) = server.get_v1("/v1/scenes").await;
-    assert_eq!(status, StatusCode::OK);
+    let (status, headers, body) = get(&server, "/v1/scenes", Some(TOKEN)).await;
+    assert_eq!(status, 200);
     assert_eq!(content_type(&headers), "application/json");
     let list = json(&body);
     let scenes = list["scenes"].as_array().unwrap();
@@ -196,13 +164,13 @@ async fn the_scenes_are_listed_and_served_by_name_behind_the_token() {
         assert!(!first_comment.is_empty(), "{name}");
         assert_eq!(entry["url"], format!("/v1/scenes/{name}"));
 
-        let (status, headers, body) = server.get_v1(entry["url"].as_str().unwrap()).await;
-        assert_eq!(status, StatusCode::OK, "{name}");
+        let (status, headers, body) = get(&server, entry["url"].as_str().unwrap(), Some(TOKEN)).await;
+        assert_eq!(status, 200, "{name}");
         assert_eq!(content_type(&headers), "text/plain; charset=utf-8");
         assert_eq!(String::from_utf8(body).unwrap(), *text, "{name}");
     }
-    let (status, _, body) = server.get_v1("/v1/scenes/cornell.gn").await;
-    assert_eq!(status, StatusCode::OK);
+    let (status, _, body) = get(&server, "/v1/scenes/cornell.gn", Some(TOKEN)).await;
+    assert_eq!(status, 200);
     assert_eq!(String::from_utf8(body).unwrap(), web::scene_text("cornell").unwrap());
 
     // A name is looked up in the list, never on disk.
@@ -214,8 +182,8 @@ async fn the_scenes_are_listed_and_served_by_name_behind_the_token() {
         "/v1/scenes/Cornell",
         "/v1/scenes/cornell.gn.gn",
     ] {
-        let (status, headers, body) = server.get_v1(path).await;
-        assert_eq!(status, StatusCode::NOT_FOUND, "{path}");
+        let (status, headers, body) = get(&server, path, Some(TOKEN)).await;
+        assert_eq!(status, 404, "{path}");
         assert_eq!(content_type(&headers), "application/problem+json", "{path}");
         assert_eq!(json(&body)["code"], "not_found", "{path}");
     }
