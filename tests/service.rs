@@ -14,13 +14,16 @@ fn config() -> Config {
     Config { workers: 2, ..fresh_config("service-test") }
 }
 
+/// The Cornell box with `walls` patches a side, a frame every `every` shots: quick.
+fn small_cornell(walls: u32, every: u32) -> String {
+    let script = scene("cornell.gn").replace("set walls 16", &format!("set walls {walls}"));
+    script.replace("shadows 4", &format!("shadows 4 iteration {every}"))
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn cornell_job_runs_to_success_with_frames_and_images() {
     let server = Server::start(config()).await;
-    // The Cornell box, smaller and asking for intermediate frames, so the test is quick.
-    let script =
-        scene("cornell.gn").replace("set walls 16", "set walls 6").replace("shadows 4", "shadows 4 iteration 50");
-    let r = post_script(&server, &script).await;
+    let r = post_script(&server, &small_cornell(6, 50)).await;
     assert_eq!(r.status(), 202);
     let location = r.header("location").unwrap().to_string();
     let job: Value = r.json().await;
@@ -244,9 +247,7 @@ async fn etag_polls_get_304_until_the_job_changes() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_event_stream_delivers_progress_and_then_the_final_status() {
     let server = Server::start(config()).await;
-    let script =
-        scene("cornell.gn").replace("set walls 16", "set walls 5").replace("shadows 4", "shadows 4 iteration 100");
-    let id = submit(&server, &script).await;
+    let id = submit(&server, &small_cornell(5, 100)).await;
     let r = server.get(&format!("/v1/jobs/{id}/events")).send().await.unwrap();
     assert_eq!(r.header("content-type"), Some("text/event-stream"));
     let mut stream = r.events();
@@ -365,4 +366,19 @@ async fn every_documented_route_is_served() {
         }
     }
     server.stop().await;
+}
+
+/// The test client's guarantee: a server that accepts and never answers fails the
+/// request with a timeout instead of hanging the test.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_silent_server_fails_the_request_instead_of_hanging_it() {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let base = format!("http://{}", listener.local_addr().unwrap());
+    let held = tokio::spawn(async move { listener.accept().await.map(|(conn, _)| conn) });
+    let asked = Instant::now();
+    let r = client().get(format!("{base}/healthz")).timeout(Duration::from_millis(300)).send().await;
+    let error = r.err().expect("no answer is an error");
+    assert_eq!(error.kind(), std::io::ErrorKind::TimedOut, "{error}");
+    assert!(asked.elapsed() < Duration::from_secs(5), "gave up after {:?}", asked.elapsed());
+    drop(held.await.unwrap());
 }

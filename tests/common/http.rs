@@ -120,7 +120,7 @@ impl RequestBuilder {
         let (addr, path) = split_url(&self.url)?;
         let mut conn = match self.client.take_idle(addr) {
             Some(conn) => conn,
-            None => Connection::open(addr).await?,
+            None => Connection::open(addr, self.timeout).await?,
         };
         conn.timeout = self.timeout;
         conn.write_all(&self.encode(addr, path)).await?;
@@ -273,8 +273,9 @@ pub struct Event {
 }
 
 impl Event {
+    /// The data as JSON; panics, showing it, when it is not.
     pub fn json(&self) -> Value {
-        serde_json::from_str(&self.data).unwrap_or_else(|e| panic!("event data is not JSON ({e}): {}", self.data))
+        parse_json(self.data.as_bytes())
     }
 }
 
@@ -414,18 +415,12 @@ struct Connection {
 }
 
 impl Connection {
-    async fn open(addr: &str) -> io::Result<Connection> {
-        let stream = tokio::time::timeout(DEFAULT_TIMEOUT, TcpStream::connect(addr))
+    async fn open(addr: &str, timeout: Duration) -> io::Result<Connection> {
+        let stream = tokio::time::timeout(timeout, TcpStream::connect(addr))
             .await
-            .map_err(|_| io::Error::new(ErrorKind::TimedOut, format!("no connection within {DEFAULT_TIMEOUT:?}")))??;
+            .map_err(|_| io::Error::new(ErrorKind::TimedOut, format!("no connection within {timeout:?}")))??;
         stream.set_nodelay(true)?;
-        Ok(Connection {
-            addr: addr.to_string(),
-            stream,
-            received: Vec::new(),
-            timeout: DEFAULT_TIMEOUT,
-            idle_since: Instant::now(),
-        })
+        Ok(Connection { addr: addr.to_string(), stream, received: Vec::new(), timeout, idle_since: Instant::now() })
     }
 
     /// Whether an idle connection is still usable: the server has neither closed it nor
