@@ -209,7 +209,7 @@ fn render_command_writes_the_image_and_named_frames() {
     let want: Vec<String> = (1..=10).map(|k| format!("final.{k}.png")).collect();
     assert_eq!(names, want);
 
-    // An output name without a known image type is refused before solving.
+    // An output name without a known output type is refused before solving.
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_gnrad"))
         .arg("render")
         .arg(&script)
@@ -218,7 +218,7 @@ fn render_command_writes_the_image_and_named_frames() {
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&bad.stderr).contains(".png or .ppm"));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("end it in .png, .ppm or .json"));
     // So is one in a directory that does not exist.
     let missing = std::process::Command::new(env!("CARGO_BIN_EXE_gnrad"))
         .arg("render")

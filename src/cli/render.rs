@@ -1,9 +1,10 @@
-//! `gnrad render FILE`: solve a scene, write its camera's image and, with the camera's
-//! `iteration N`, an intermediate frame every N shots (named by `render::frame_name`;
-//! with `--skip-frames`, those that would slow the solve by more than 2% are skipped).
+//! `gnrad render FILE`: solve a scene, write its camera's image (or another of a run's
+//! outputs, picked by the output file's extension) and, with the camera's `iteration N`,
+//! an intermediate frame every N shots (named by `render::frame_name`; with
+//! `--skip-frames`, those that would slow the solve by more than 2% are skipped).
 
 use std::fs::File;
-use std::io::{BufWriter, IsTerminal as _};
+use std::io::{BufWriter, IsTerminal as _, Write as _};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -12,8 +13,9 @@ use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{with_scene, LimitArgs};
+use crate::export::Output;
 use crate::pipeline::{Pipeline, Watch};
-use crate::render::{frame_name, write_frame, write_image, Backlog, Format, Image, ImageError};
+use crate::render::{frame_name, write_frame, Backlog, Format, Image};
 use crate::scene::SolveSettings;
 use crate::solve::{Cancel, Progress, SolveStats};
 
@@ -21,9 +23,10 @@ use crate::solve::{Cancel, Progress, SolveStats};
 pub struct RenderArgs {
     /// The Gn script to render.
     pub file: PathBuf,
-    /// The image to write; its extension picks the format. Default: the camera's
-    /// `output` label, in the current directory.
-    #[arg(short, long, value_name = "OUT.png|OUT.ppm")]
+    /// The file to write; its extension picks which of the run's outputs it is: the
+    /// image (.png, .ppm) or another (an unknown extension lists them). Default: the
+    /// camera's `output` label, in the current directory.
+    #[arg(short, long, value_name = "OUT.png|OUT.ppm|...")]
     pub output: Option<PathBuf>,
     /// Where intermediate frames go (created if missing). Default: next to the output.
     #[arg(long, value_name = "DIR")]
@@ -49,7 +52,12 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("{} is not a file name", output.display()))?
             .to_string();
         // Refuse a bad output name before spending the solve on it.
-        let format = Format::from_name(&name)?;
+        let kind = Output::by_extension(&name)?;
+        // Frames are images: in the output's format if it is one, else PNG.
+        let (frame_format, frame_base) = match Format::from_name(&name) {
+            Ok(format) => (format, name.clone()),
+            Err(_) => (Format::Png, Path::new(&name).with_extension("png").to_string_lossy().into_owned()),
+        };
         let frames_dir = match &args.frames {
             Some(dir) => dir.clone(),
             None => output.parent().map(Path::to_path_buf).unwrap_or_default(),
@@ -67,7 +75,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
             let mut frames_written = 0u64;
             // A frame that cannot be written stops the solve: a failed run.
             let sink = |shots: u64, image: Image| {
-                write_file(&frames_dir.join(frame_name(&name, shots)), &image, format, write_frame)?;
+                write_frame_file(&frames_dir.join(frame_name(&frame_base, shots)), &image, frame_format)?;
                 frames_written += 1;
                 anyhow::Ok(())
             };
@@ -76,7 +84,9 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
             let backlog = if args.skip_frames { Backlog::Skip } else { Backlog::Wait };
             let mut reporter = Reporter::new(&scene.solve);
             let rendered = pipeline.render(backlog, sink, &mut reporter, &Cancel::new()).map_err(super::stopped)?;
-            write_file(&output, &rendered.image, format, write_image)?;
+            let bytes = (kind.encode)(&pipeline.product(&rendered))
+                .with_context(|| format!("cannot write {}", output.display()))?;
+            write_bytes(&output, &bytes)?;
             let st = &rendered.solution.stats;
             let frames = if want_frames {
                 let dir = if frames_dir.as_os_str().is_empty() { Path::new(".") } else { &frames_dir };
@@ -98,13 +108,17 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-/// Writes `image` to `path` with `write` (`write_image`, or `write_frame` for frames).
-fn write_file(path: &Path, image: &Image, format: Format, write: Writer) -> anyhow::Result<()> {
+/// Writes the frame `image` to `path` in `format`.
+fn write_frame_file(path: &Path, image: &Image, format: Format) -> anyhow::Result<()> {
     let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    write(image, format, BufWriter::new(file)).with_context(|| format!("cannot write {}", path.display()))
+    write_frame(image, format, BufWriter::new(file)).with_context(|| format!("cannot write {}", path.display()))
 }
 
-type Writer = fn(&Image, Format, BufWriter<File>) -> Result<(), ImageError>;
+/// Writes `bytes` to `path`.
+fn write_bytes(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let mut file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    file.write_all(bytes).and_then(|()| file.flush()).with_context(|| format!("cannot write {}", path.display()))
+}
 
 /// Solve progress on stderr: a bar when stderr is a terminal, else a line a second.
 struct Reporter {

@@ -1,75 +1,10 @@
-//! Solutions in exchange formats. The patch JSON (`docs/patches-json.md`) is what
-//! `gnrad solve --patches` writes and what the service serves as `patches.json`.
+//! What a run gives the world: a solution in exchange formats and the table of a
+//! finished run's outputs. [`outputs`] is the one table of outputs (image.png,
+//! image.ppm, patches.json: each one entry) that the service and the command line make,
+//! store, serve and write from; [`patches`] is the patch JSON (`docs/patches-json.md`).
 
-use serde::{Deserialize, Serialize};
+pub mod outputs;
+pub mod patches;
 
-use crate::mesh::Mesh;
-use crate::scene::Scene;
-use crate::solve::Solution;
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PatchesJson {
-    pub surfaces: Vec<SurfaceJson>,
-    pub stats: StatsJson,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SurfaceJson {
-    pub name: String,
-    pub material: String,
-    /// [U, V]: patches along P0->P1 and along P0->P2.
-    pub subdivide: [u32; 2],
-    /// [P0, P1, P2] as in the script.
-    pub corners: [[f64; 3]; 3],
-    /// The unit front normal.
-    pub normal: [f64; 3],
-    /// Row-major: index j*U + i, i along P0->P1, j along P0->P2.
-    pub patches: Vec<PatchJson>,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PatchJson {
-    pub center: [f64; 3],
-    pub area: f64,
-    pub radiosity: [f64; 3],
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct StatsJson {
-    pub shots: u64,
-    pub unshot_fraction: f64,
-    /// The solve's wall time.
-    pub seconds: f64,
-}
-
-impl PatchesJson {
-    pub fn new(scene: &Scene, mesh: &Mesh, solution: &Solution) -> PatchesJson {
-        let surfaces = scene
-            .surfaces
-            .iter()
-            .zip(&mesh.surfaces)
-            .map(|(s, sm)| {
-                let range = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();
-                SurfaceJson {
-                    name: s.name.clone(),
-                    material: scene.materials[s.material].name.clone(),
-                    subdivide: s.subdivide,
-                    corners: s.corners.map(|p| p.to_array()),
-                    normal: sm.shape.normal.to_array(),
-                    patches: range
-                        .map(|p| PatchJson {
-                            center: mesh.patch_center[p].to_array(),
-                            area: mesh.patch_area[p],
-                            radiosity: solution.radiosity[p].to_array(),
-                        })
-                        .collect(),
-                }
-            })
-            .collect();
-        let st = &solution.stats;
-        PatchesJson {
-            surfaces,
-            stats: StatsJson { shots: st.shots, unshot_fraction: st.unshot_fraction, seconds: st.seconds },
-        }
-    }
-}
+pub use outputs::{EncodeError, Output, Product, UnknownOutput, OUTPUTS};
+pub use patches::{PatchJson, PatchesJson, StatsJson, SurfaceJson};

@@ -12,7 +12,7 @@ pub mod frames;
 use std::convert::Infallible;
 use std::time::Instant;
 
-use crate::export::PatchesJson;
+use crate::export::{patches, Product};
 use crate::mesh::Mesh;
 use crate::render::{Backlog, Frames, Image, Renderer};
 use crate::scene::Scene;
@@ -135,7 +135,13 @@ impl<'s> Pipeline<'s> {
 
     /// The solution as patch JSON (`docs/patches-json.md`).
     pub fn patches_json(&self, solution: &Solution) -> serde_json::Result<Vec<u8>> {
-        serde_json::to_vec(&PatchesJson::new(self.scene, &self.mesh, solution))
+        patches::to_json(self.scene, &self.mesh, solution)
+    }
+
+    /// A finished run's product, from which every output of
+    /// [`OUTPUTS`](crate::export::OUTPUTS) is encoded.
+    pub fn product<'a>(&'a self, rendered: &'a Rendered) -> Product<'a> {
+        Product { scene: self.scene, mesh: &self.mesh, solution: &rendered.solution, image: &rendered.image }
     }
 
     fn run_solver(&self, observer: &mut dyn Observer, cancel: &Cancel) -> Solution {

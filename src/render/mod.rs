@@ -27,8 +27,7 @@ pub use frame_thread::Backlog;
 pub use frames::{frame_name, Frames};
 pub use plan::ViewPlan;
 pub use raster::{
-    decode_png, encode_png, encode_png_fast, read_ppm, write_frame, write_image, write_ppm, Format, Image, ImageError,
-    PpmError,
+    decode_png, encode_png, encode_png_fast, read_ppm, write_frame, write_ppm, Format, Image, ImageError, PpmError,
 };
 pub use shading::{Shading, Tap};
 

@@ -131,26 +131,12 @@ pub fn decode_png(bytes: &[u8]) -> Result<Image, String> {
     Ok(Image { width: frame.width, height: frame.height, pixels })
 }
 
-/// Writes `image` in `format`.
-pub fn write_image(image: &Image, format: Format, out: impl Write) -> Result<(), ImageError> {
-    write_with(image, format, encode_png, out)
-}
-
 /// Writes an intermediate frame in `format` (a PNG with [`encode_png_fast`]).
-pub fn write_frame(image: &Image, format: Format, out: impl Write) -> Result<(), ImageError> {
-    write_with(image, format, encode_png_fast, out)
-}
-
-fn write_with(
-    image: &Image,
-    format: Format,
-    png: fn(&Image) -> Result<Vec<u8>, ImageError>,
-    mut out: impl Write,
-) -> Result<(), ImageError> {
+pub fn write_frame(image: &Image, format: Format, mut out: impl Write) -> Result<(), ImageError> {
     match format {
         Format::Ppm => write_ppm(image, out),
         Format::Png => {
-            out.write_all(&png(image)?)?;
+            out.write_all(&encode_png_fast(image)?)?;
             out.flush()?;
             Ok(())
         }

@@ -21,12 +21,18 @@ use super::problem::ApiError;
 use super::web;
 use super::wire::{JobJson, JobList};
 use super::{metrics, Shared};
+use crate::export::{Output, OUTPUTS};
 use crate::scene::{Limits, Scene};
 use crate::store::{self, JobRecord, Status, StoreError};
 
-/// Every route: (method, path). The OpenAPI contract test checks `api/openapi.yaml`
-/// against this list, and `router` builds from the same paths.
-pub const ROUTES: &[(&str, &str)] = &[
+/// Every route: (method, path), iterated as `ROUTES.iter()` or `for route in ROUTES`:
+/// the fixed routes, then `GET /v1/jobs/{id}/NAME` for each job output of [`OUTPUTS`].
+/// The OpenAPI contract test checks `api/openapi.yaml` against this list, and `router`
+/// builds from the same paths.
+pub const ROUTES: Routes = Routes;
+
+/// The routes besides the job outputs'.
+const FIXED_ROUTES: &[(&str, &str)] = &[
     ("GET", "/healthz"),
     ("GET", "/metrics"),
     ("GET", "/openapi.json"),
@@ -37,9 +43,6 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("POST", "/v1/jobs/{id}/cancel"),
     ("GET", "/v1/jobs/{id}/events"),
     ("GET", "/v1/jobs/{id}/frames/{frame}"),
-    ("GET", "/v1/jobs/{id}/image.png"),
-    ("GET", "/v1/jobs/{id}/image.ppm"),
-    ("GET", "/v1/jobs/{id}/patches.json"),
     // The web front end (src/service/web.rs): the page and its assets, public; the scenes.
     ("GET", "/"),
     ("GET", "/web/{file}"),
@@ -47,16 +50,45 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/scenes/{name}"),
 ];
 
+/// The list of every route, [`ROUTES`].
+#[derive(Clone, Copy, Debug)]
+pub struct Routes;
+
+impl Routes {
+    pub fn iter(self) -> impl Iterator<Item = (&'static str, String)> {
+        let fixed = FIXED_ROUTES.iter().map(|&(method, path)| (method, path.to_string()));
+        fixed.chain(OUTPUTS.iter().map(|output| ("GET", output_path(output))))
+    }
+}
+
+impl IntoIterator for Routes {
+    type Item = (&'static str, String);
+    type IntoIter = std::vec::IntoIter<(&'static str, String)>;
+
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter().collect::<Vec<_>>().into_iter()
+    }
+}
+
+/// Where a job's output is served: `/v1/jobs/{id}/image.png`.
+fn output_path(output: &Output) -> String {
+    format!("/v1/jobs/{{id}}/{}", output.name)
+}
+
 pub fn router(shared: Arc<Shared>) -> Router {
+    let outputs = OUTPUTS.iter().fold(Router::new(), |router, output| {
+        let serve = move |State(shared): State<Arc<Shared>>, Path(id): Path<String>| async move {
+            stored_output(&shared, &id, output).await
+        };
+        router.route(&output_path(output), get(serve))
+    });
     let v1 = Router::new()
         .route("/v1/jobs", post(submit).get(list))
         .route("/v1/jobs/{id}", get(job).delete(delete))
         .route("/v1/jobs/{id}/cancel", post(cancel))
         .route("/v1/jobs/{id}/events", get(events::stream))
         .route("/v1/jobs/{id}/frames/{frame}", get(frame))
-        .route("/v1/jobs/{id}/image.png", get(image_png))
-        .route("/v1/jobs/{id}/image.ppm", get(image_ppm))
-        .route("/v1/jobs/{id}/patches.json", get(patches))
+        .merge(outputs)
         // The example scenes (web.rs).
         .route("/v1/scenes", get(web::scenes))
         .route("/v1/scenes/{name}", get(web::scene))
@@ -260,11 +292,11 @@ fn bytes_response(content_type: &'static str, bytes: Bytes) -> Response {
     ([(header::CONTENT_TYPE, content_type), (header::CACHE_CONTROL, "private, max-age=3600")], bytes).into_response()
 }
 
-/// A finished job's stored result: 409 while the job is not finished.
-async fn result(shared: &Shared, id: &str, name: &'static str, media: &'static str) -> Result<Response, ApiError> {
+/// A finished job's stored output: 409 while the job is not finished.
+async fn stored_output(shared: &Shared, id: &str, output: &'static Output) -> Result<Response, ApiError> {
     let id = parse_id(id)?;
-    if let Some(bytes) = blocking(shared, move |j| j.artifact(id, name)).await? {
-        return Ok(bytes_response(media, Bytes::from(bytes)));
+    if let Some(bytes) = blocking(shared, move |j| j.artifact(id, output.name)).await? {
+        return Ok(bytes_response(output.media_type, Bytes::from(bytes)));
     }
     let record = find(shared, id).await?;
     if record.status.is_terminal() {
@@ -272,18 +304,6 @@ async fn result(shared: &Shared, id: &str, name: &'static str, media: &'static s
     } else {
         Err(ApiError::NotFinished(record.status.as_str()))
     }
-}
-
-async fn image_png(State(shared): State<Arc<Shared>>, Path(id): Path<String>) -> Result<Response, ApiError> {
-    result(&shared, &id, store::IMAGE_PNG, "image/png").await
-}
-
-async fn image_ppm(State(shared): State<Arc<Shared>>, Path(id): Path<String>) -> Result<Response, ApiError> {
-    result(&shared, &id, store::IMAGE_PPM, "image/x-portable-pixmap").await
-}
-
-async fn patches(State(shared): State<Arc<Shared>>, Path(id): Path<String>) -> Result<Response, ApiError> {
-    result(&shared, &id, store::PATCHES_JSON, "application/json").await
 }
 
 /// `{shot}.png`, `{shot}.ppm`, `latest.png` or `latest.ppm`.

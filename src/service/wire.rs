@@ -4,9 +4,10 @@
 
 use std::time::SystemTime;
 
-use serde::Serialize;
+use serde::{Serialize, Serializer};
 use uuid::Uuid;
 
+use crate::export::OUTPUTS;
 use crate::store::{JobRecord, Status};
 
 /// A job, as `GET /v1/jobs/{id}` and the `status` event show it.
@@ -52,9 +53,19 @@ pub struct LinksJson {
     pub events: String,
     pub cancel: String,
     pub latest_frame: Option<String>,
-    pub image_png: Option<String>,
-    pub image_ppm: Option<String>,
-    pub patches: Option<String>,
+    /// One field per job output of [`OUTPUTS`] (`image_png`, ...): its URL once the job
+    /// has succeeded, else null.
+    #[serde(flatten)]
+    pub outputs: OutputLinks,
+}
+
+/// The links to a job's outputs: (link name, URL), in the table's order.
+pub struct OutputLinks(pub Vec<(&'static str, Option<String>)>);
+
+impl Serialize for OutputLinks {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_map(self.0.iter().map(|(link, url)| (link, url)))
+    }
 }
 
 #[derive(Serialize)]
@@ -77,7 +88,7 @@ impl JobJson {
     pub fn new(r: &JobRecord) -> JobJson {
         let base = format!("/v1/jobs/{}", r.id);
         let done = r.status == Status::Succeeded;
-        let result = |path: &str| done.then(|| format!("{base}/{path}"));
+        let outputs = OUTPUTS.iter().map(|o| (o.link, done.then(|| format!("{base}/{}", o.name)))).collect();
         JobJson {
             id: r.id,
             status: r.status.as_str(),
@@ -99,9 +110,7 @@ impl JobJson {
                 events: format!("{base}/events"),
                 cancel: format!("{base}/cancel"),
                 latest_frame: (!r.frames.is_empty()).then(|| format!("{base}/frames/latest.png")),
-                image_png: result("image.png"),
-                image_ppm: result("image.ppm"),
-                patches: result("patches.json"),
+                outputs: OutputLinks(outputs),
                 this: base.clone(),
             },
             error: r.error.as_ref().map(|e| JobErrorJson { code: e.code.clone(), message: e.message.clone() }),
@@ -174,6 +183,42 @@ mod tests {
         assert_eq!(rfc3339(t), "2026-12-13T23:41:10.123Z");
         let leap = SystemTime::UNIX_EPOCH + Duration::from_secs(951_782_400); // 2000-02-29
         assert_eq!(rfc3339(leap), "2000-02-29T00:00:00.000Z");
+    }
+
+    fn record(status: Status) -> JobRecord {
+        use crate::store::{JobProgress, SceneSummary};
+        let scene =
+            SceneSummary { surfaces: 1, patches: 1, width: 1, height: 1, output: "a.png".into(), threshold: 0.1 };
+        JobRecord {
+            id: Uuid::nil(),
+            seq: 1,
+            status,
+            created_at: SystemTime::UNIX_EPOCH,
+            started_at: None,
+            finished_at: None,
+            progress: JobProgress::default(),
+            frames: Vec::new(),
+            error: None,
+            version: 1,
+            cancel_requested: false,
+            attempts: 1,
+            node: None,
+            scene,
+        }
+    }
+
+    #[test]
+    fn links_name_every_output_once_the_job_has_succeeded() {
+        let base = "/v1/jobs/00000000-0000-0000-0000-000000000000";
+        let links = serde_json::to_string(&JobJson::new(&record(Status::Succeeded)).links).unwrap();
+        let want = format!(
+            r#"{{"self":"{base}","events":"{base}/events","cancel":"{base}/cancel","latest_frame":null,"image_png":"{base}/image.png","image_ppm":"{base}/image.ppm","patches":"{base}/patches.json"}}"#
+        );
+        assert_eq!(links, want);
+        let links = serde_json::to_value(JobJson::new(&record(Status::Running)).links).unwrap();
+        for output in OUTPUTS {
+            assert_eq!(links[output.link], serde_json::Value::Null, "{}", output.link);
+        }
     }
 
     #[test]

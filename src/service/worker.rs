@@ -1,7 +1,7 @@
 //! The blocking worker pool: plain threads, never the async runtime's. Each claims a job,
-//! runs it through the [`pipeline`](crate::pipeline) (solve, frames, final image, patch
-//! JSON), encodes the images, and hands the bytes to the store; the API only serves
-//! stored bytes.
+//! runs it through the [`pipeline`](crate::pipeline) (solve, frames, final image),
+//! encodes every output of [`OUTPUTS`], and hands the bytes to the store; the API only
+//! serves stored bytes.
 
 use std::convert::Infallible;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -10,8 +10,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::jobs::{Claim, Jobs};
+use crate::export::{EncodeError, OUTPUTS};
 use crate::pipeline::{Pipeline, Stopped, Watch};
-use crate::render::{encode_png, encode_png_fast, write_ppm, Backlog, Image};
+use crate::render::{encode_png_fast, Backlog, Image};
 use crate::solve::{Progress, SolveStats};
 use crate::store::{JobError, JobProgress, Outcome, Results};
 
@@ -101,13 +102,13 @@ fn solve_and_render(jobs: &Jobs, claim: &Claim) -> Result<RunEnd, JobError> {
         Err(Stopped::Diverged(message)) => return Err(diverged(message)),
         Err(Stopped::Frame(never)) => match never {},
     };
-    let render_failed = |e: String| JobError { code: "render_failed".into(), message: e };
-    let image = &rendered.image;
-    let png = encode_png(image).map_err(|e| render_failed(e.to_string()))?;
-    let mut ppm = Vec::with_capacity(image.pixels.len() * 3 + 20);
-    write_ppm(image, &mut ppm).map_err(|e| render_failed(e.to_string()))?;
-    let patches_json = pipeline.patches_json(&rendered.solution).map_err(|e| render_failed(e.to_string()))?;
-    Ok(RunEnd::Done(Results { png, ppm, patches_json }))
+    let product = pipeline.product(&rendered);
+    let artifacts = OUTPUTS
+        .iter()
+        .map(|output| Ok((output.name.to_string(), (output.encode)(&product)?)))
+        .collect::<Result<_, EncodeError>>()
+        .map_err(|e| JobError { code: "render_failed".into(), message: e.to_string() })?;
+    Ok(RunEnd::Done(Results { artifacts }))
 }
 
 /// The error of a job whose solve diverged (retrying would only diverge again).
@@ -206,7 +207,7 @@ mod tests {
         // The same worker takes and finishes the next job.
         run(&jobs, jobs.claim().unwrap());
         assert_eq!(jobs.get(second.id).unwrap().unwrap().status, Status::Succeeded);
-        assert!(!jobs.artifact(second.id, crate::store::IMAGE_PNG).unwrap().unwrap().is_empty());
+        assert!(!jobs.artifact(second.id, "image.png").unwrap().unwrap().is_empty());
     }
 
     #[test]

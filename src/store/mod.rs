@@ -1,6 +1,7 @@
-//! Durable jobs: the queue and the artifacts (images, patch JSON) behind one narrow,
-//! blocking interface, [`Backend`], with two implementations: embedded SQLite (the
-//! default, nothing to install) and PostgreSQL (many nodes sharing one queue).
+//! Durable jobs: the queue and the artifacts (a job's outputs and frames, as named
+//! bytes) behind one narrow, blocking interface, [`Backend`], with two implementations:
+//! embedded SQLite (the default, nothing to install) and PostgreSQL (many nodes sharing
+//! one queue).
 //!
 //! A backend knows nothing of HTTP or the solver. Every status change it makes goes
 //! through [`state::transition`], inside a transaction, so all backends agree on the job
@@ -115,19 +116,15 @@ pub struct Lease {
     pub cancel_requested: bool,
 }
 
-/// The finished job's products, rendered and encoded by the worker.
+/// A finished job's outputs, encoded by the worker: each stored as an artifact under its
+/// name, whatever its format.
 #[derive(Clone, Debug, Default)]
 pub struct Results {
-    pub png: Vec<u8>,
-    pub ppm: Vec<u8>,
-    pub patches_json: Vec<u8>,
+    /// (artifact name, bytes): `("image.png", ...)`.
+    pub artifacts: Vec<(String, Vec<u8>)>,
 }
 
-/// Artifact names: the results and `frames/{shot}.png`.
-pub const IMAGE_PNG: &str = "image.png";
-pub const IMAGE_PPM: &str = "image.ppm";
-pub const PATCHES_JSON: &str = "patches.json";
-
+/// The artifact name of the frame at `shot`; the results are stored under their own names.
 pub fn frame_artifact(shot: u64) -> String {
     format!("frames/{shot}.png")
 }

@@ -302,7 +302,7 @@ impl Backend for PostgresBackend {
                 return Ok(()); // the job was taken away (its lease expired): the rerun decides
             };
             if let Some(r) = results {
-                for (name, bytes) in [(IMAGE_PNG, &r.png), (IMAGE_PPM, &r.ppm), (PATCHES_JSON, &r.patches_json)] {
+                for (name, bytes) in &r.artifacts {
                     tx.execute(
                         "INSERT INTO gnrad_artifacts (job_id, name, bytes) VALUES ($1, $2, $3)
                          ON CONFLICT (job_id, name) DO UPDATE SET bytes = EXCLUDED.bytes",

@@ -278,7 +278,7 @@ impl Backend for SqliteBackend {
             return Ok(()); // the job was taken away (its lease expired): the rerun decides
         };
         if let Some(r) = results {
-            for (name, bytes) in [(IMAGE_PNG, &r.png), (IMAGE_PPM, &r.ppm), (PATCHES_JSON, &r.patches_json)] {
+            for (name, bytes) in &r.artifacts {
                 tx.execute(
                     "INSERT OR REPLACE INTO artifacts (job_id, name, bytes) VALUES (?1, ?2, ?3)",
                     params![id, name, bytes],

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use gnrad::store::{
     frame_artifact, Backend, JobError, JobId, JobProgress, Lease, NewJob, Outcome, Results, Run, SceneSummary, Status,
-    StoreError, IMAGE_PNG, PATCHES_JSON,
+    StoreError,
 };
 
 pub fn new_job() -> NewJob {
@@ -57,7 +57,9 @@ fn lifecycle(b: &dyn Backend) {
     let got = b.get(job.id).unwrap().unwrap();
     assert_eq!(got.progress, p);
     assert!(got.version > claimed.record.version);
-    let results = Results { png: vec![1, 2, 3], ppm: b"P6 1 1 255 abc".to_vec(), patches_json: b"{}".to_vec() };
+    // The store keeps whatever named artifacts it is given.
+    let artifacts = [("image.png", &[1u8, 2, 3][..]), ("image.ppm", b"P6 1 1 255 abc"), ("patches.json", b"{}")];
+    let results = Results { artifacts: artifacts.map(|(name, bytes)| (name.to_string(), bytes.to_vec())).to_vec() };
     b.finish(job.id, run("node-b", 1), Outcome::Succeeded, Some(&results), None).expect("ignored");
     assert_eq!(b.get(job.id).unwrap().unwrap().status, Status::Running);
     b.finish(job.id, run("node-a", 1), Outcome::Succeeded, Some(&results), None).expect("finish");
@@ -65,8 +67,9 @@ fn lifecycle(b: &dyn Backend) {
     assert_eq!(done.status, Status::Succeeded);
     assert!(done.finished_at.is_some());
     assert_eq!(done.progress.fraction, 1.0);
-    assert_eq!(b.artifact(job.id, IMAGE_PNG).unwrap().as_deref(), Some(&[1u8, 2, 3][..]));
-    assert_eq!(b.artifact(job.id, PATCHES_JSON).unwrap().as_deref(), Some(&b"{}"[..]));
+    for (name, bytes) in artifacts {
+        assert_eq!(b.artifact(job.id, name).unwrap().as_deref(), Some(bytes), "{name}");
+    }
     assert_eq!(b.artifact(job.id, "nothing").unwrap(), None);
     // Failures keep their reason.
     let failing = b.enqueue(&new_job(), 1_000_000).unwrap();
@@ -77,7 +80,7 @@ fn lifecycle(b: &dyn Backend) {
     // Delete removes a finished job and its artifacts; an active one is refused.
     b.delete(job.id).unwrap();
     assert!(b.get(job.id).unwrap().is_none());
-    assert_eq!(b.artifact(job.id, IMAGE_PNG).unwrap(), None);
+    assert_eq!(b.artifact(job.id, "image.png").unwrap(), None);
     assert!(matches!(b.delete(job.id), Err(StoreError::NotFound)));
     let active = b.enqueue(&new_job(), 1_000_000).unwrap();
     assert!(matches!(b.delete(active.id), Err(StoreError::StillActive(Status::Queued))));
