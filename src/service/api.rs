@@ -55,6 +55,7 @@ const FIXED_ROUTES: &[(&str, &str)] = &[
 pub struct Routes;
 
 impl Routes {
+    /// Each route, the fixed ones first.
     pub fn iter(self) -> impl Iterator<Item = (&'static str, String)> {
         let fixed = FIXED_ROUTES.iter().map(|&(method, path)| (method, path.to_string()));
         fixed.chain(OUTPUTS.iter().map(|output| ("GET", output_path(output))))
