@@ -92,13 +92,13 @@ pub fn write_ppm(image: &Image, mut out: impl Write) -> Result<(), ImageError> {
     Ok(())
 }
 
-/// Encodes a PNG (8-bit RGB).
+/// Encodes a PNG (8-bit RGB): fast deflate, each row's filter chosen adaptively.
 pub fn encode_png(image: &Image) -> Result<Vec<u8>, ImageError> {
-    encode_png_with(image, png::Compression::Balanced, png::Filter::Adaptive)
+    encode_png_with(image, png::Compression::Fast, png::Filter::Adaptive)
 }
 
-/// Encodes a PNG (8-bit RGB) favouring speed: fast deflate and the `Up` filter, faster
-/// than [`encode_png`] for somewhat larger files (`cargo bench --bench gems -- frames`
+/// Encodes a PNG (8-bit RGB) favouring speed: fast deflate and the `Up` filter for every
+/// row, faster than [`encode_png`] for somewhat larger files (`cargo bench --bench gems -- frames`
 /// prints both times). For intermediate frames, which are encoded while the solve runs.
 pub fn encode_png_fast(image: &Image) -> Result<Vec<u8>, ImageError> {
     encode_png_with(image, png::Compression::Fast, png::Filter::Up)
