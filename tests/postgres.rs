@@ -150,13 +150,7 @@ async fn the_node_refuses_writes_while_the_database_is_away_and_recovers() {
 
     relay.set_open(false);
     tokio::time::sleep(Duration::from_millis(200)).await;
-    let r = client()
-        .post(format!("{}/v1/jobs", n.base))
-        .header("Content-Type", "text/plain")
-        .body(scene("twopatch.gn"))
-        .send()
-        .await
-        .unwrap();
+    let r = post_script(n.base.as_str(), scene("twopatch.gn")).await;
     assert_eq!(r.status(), 503, "a write while the database is away is refused");
     assert!(r.headers().contains_key("retry-after"));
     assert_eq!(json(r).await["code"], "store_unavailable");
@@ -166,13 +160,7 @@ async fn the_node_refuses_writes_while_the_database_is_away_and_recovers() {
     relay.set_open(true);
     let start = std::time::Instant::now();
     let again = loop {
-        let r = client()
-            .post(format!("{}/v1/jobs", n.base))
-            .header("Content-Type", "text/plain")
-            .body(scene("twopatch.gn"))
-            .send()
-            .await
-            .unwrap();
+        let r = post_script(n.base.as_str(), scene("twopatch.gn")).await;
         if r.status() == 202 {
             break json(r).await["id"].as_str().unwrap().to_string();
         }
