@@ -113,6 +113,12 @@ impl Aabb {
         }
     }
 
+    /// The distance between the two boxes' nearest points (0 if they meet).
+    pub fn distance(&self, other: &Aabb) -> f64 {
+        let gap = (self.min - other.max).max(other.min - self.max).max(DVec3::ZERO);
+        gap.length()
+    }
+
     /// Surface area, the SAH's proxy for the chance that a ray hits the box.
     pub fn surface_area(&self) -> f64 {
         let e = self.extent();

@@ -21,6 +21,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 use glam::DVec3;
 
+use super::isa;
+
 /// Receivers per call.
 pub const LANES: usize = 8;
 
@@ -257,61 +259,25 @@ fn row<A: Arith>(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [
     }
 }
 
-/// Which compiled variant of the kernel this machine runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kernel {
-    /// Portable: no FMA, whatever vector width the build targets.
-    Portable,
-    #[cfg(target_arch = "x86_64")]
-    Avx2,
-    #[cfg(target_arch = "x86_64")]
-    Avx512,
-}
+pub use super::isa::Kernel;
 
 impl Kernel {
-    /// The widest variant this CPU supports, or a narrower one named by the environment
-    /// variable `GNRAD_KERNEL` (`portable`, `avx2`), to measure or check the others on
-    /// one machine (like `RAYON_NUM_THREADS`, read by the process, not the scene).
-    pub fn detect() -> Kernel {
-        let wanted = std::env::var("GNRAD_KERNEL").unwrap_or_default();
-        if wanted == "portable" {
-            return Kernel::Portable;
-        }
-        #[cfg(target_arch = "x86_64")]
-        if wanted == "avx2" && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            return Kernel::Avx2;
-        }
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("fma") {
-                return Kernel::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                return Kernel::Avx2;
-            }
-        }
-        Kernel::Portable
-    }
-
     /// Form factors from `LANES` receivers at local `(x, y)` to `poly` into `out`.
     #[inline]
     pub fn row(self, poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [f64; LANES]) {
-        match self {
-            Kernel::Portable => row::<Separate>(poly, x, y, out),
-            // SAFETY: `detect` chose these variants only where the CPU has the features.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { row_avx2(poly, x, y, out) },
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { row_avx512(poly, x, y, out) },
-        }
+        isa::dispatch(
+            self,
+            #[inline(always)]
+            |isa| match isa {
+                Kernel::Portable => row::<Separate>(poly, x, y, out),
+                #[cfg(target_arch = "x86_64")]
+                Kernel::Avx2 => row::<Fused>(poly, x, y, out),
+                // SAFETY: `dispatch` passes `Avx512` only where the CPU has its features.
+                #[cfg(target_arch = "x86_64")]
+                Kernel::Avx512 => unsafe { row_avx512(poly, x, y, out) },
+            },
+        )
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn row_avx2(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [f64; LANES]) {
-    row::<Fused>(poly, x, y, out);
 }
 
 /// AVX-512, written out: the square root and the division of each edge (the divider is
