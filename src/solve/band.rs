@@ -1,25 +1,23 @@
 //! Step 2 of a shot: a band of receiver rows of one surface, tile by tile (up to `LANES`
-//! receivers across, `BAND_ROWS` up). Per tile: its view of the shooter (`tile`), which of
-//! its receivers straddle a cover's edge or the shooter's plane, and whether its form
-//! factors interpolate (`interpolate`). Per row: the light each lane gets from the
-//! shooter, whole or block by block as fine as the row's distance asks (`row_light`),
-//! into the receivers' radiosity (structure of arrays).
+//! receivers across, `BAND_ROWS` up). Per tile, what its rows share: its view of the
+//! shooter (`tile`), which of its receivers straddle a cover's edge or the shooter's
+//! plane, and whether its form factors interpolate (`interpolate`). Per row, the light
+//! each lane gets (`row`), times the surface's reflectance, into the receivers' radiosity
+//! (structure of arrays).
 
 use glam::DVec3;
 
-use super::horizon::{crosses, parts_in_front};
-use super::interpolate::{interpolate, point_form_factor, serendipity_basis, tile_xi, InterpolatedBlock, TileBlocks};
+use super::horizon::crosses;
+use super::interpolate::{tile_xi, TileBlocks};
 use super::isa::{self, Kernel};
 use super::kernel::LANES;
 use super::receiving::Receiving;
 use super::schedule::{tile_span, Band, BandSlices};
-use super::shooter::{Block, Shooter};
+use super::shooter::Shooter;
 use super::straddle::{tile_straddles, Straddle, NO_STRADDLE};
 use super::surfaces::SurfaceInfo;
 use super::tile::{Tile, Vec16, View};
-use super::tuning::{BAND_ROWS, MAX_LEVEL, MAX_TILE_BLOCKS, MAX_TILE_SHADOWS};
-use super::visibility;
-use crate::geom::Aabb;
+use super::tuning::{BAND_ROWS, MAX_TILE_SHADOWS};
 use crate::mesh::{Mesh, SurfaceMesh};
 
 // A tile's rows are a band's, held in arrays of `LANES`.
@@ -42,51 +40,51 @@ pub(super) struct ShotContext<'a> {
 }
 
 /// What a tile's rows share.
-struct TilePlan<'b> {
-    tile: Tile,
+pub(super) struct TilePlan<'b> {
+    pub(super) tile: Tile,
     /// Its view of the shooter, the shadows it tests, and per row, lane and target its
     /// receivers' visibility.
-    view: View,
-    list: Vec16<'b>,
-    vis: &'b [[[f64; LANES]; 4]; LANES],
+    pub(super) view: View,
+    pub(super) list: Vec16<'b>,
+    pub(super) vis: &'b [[[f64; LANES]; 4]; LANES],
     /// Its receivers whose cells a cover's edge crosses: per row and lane, which of
     /// `straddles` each is (`NO_STRADDLE`: none); `straddled`: any.
-    straddles: &'b [Straddle],
-    pieces_of: &'b [[u32; LANES]; LANES],
-    straddled: bool,
+    pub(super) straddles: &'b [Straddle],
+    pub(super) pieces_of: &'b [[u32; LANES]; LANES],
+    pub(super) straddled: bool,
     /// Per lane, its receivers' s and their rays' s.
-    ss: [f64; LANES],
-    ray_ss: [f64; LANES],
+    pub(super) ss: [f64; LANES],
+    pub(super) ray_ss: [f64; LANES],
     /// Half a receiver's cell in (s, t), and whether the shooter's plane crosses the tile.
-    half_cell: (f64, f64),
-    crossed: bool,
+    pub(super) half_cell: (f64, f64),
+    pub(super) crossed: bool,
     /// Interpolation across the tile: each lane's xi, the t of its first and last rows,
     /// the whole shooter's node ratios (a far tile) or how many of its blocks interpolate
     /// and how many its rows refine (a near one, `split_blocks`).
-    xi: [f64; LANES],
-    t_range: (f64, f64),
-    nodes: Option<[f64; LANES]>,
-    split: Option<(usize, usize)>,
+    pub(super) xi: [f64; LANES],
+    pub(super) t_range: (f64, f64),
+    pub(super) nodes: Option<[f64; LANES]>,
+    pub(super) split: Option<(usize, usize)>,
     /// Whether the finest blocks near a row cast their own rays; the shot's ray targets
     /// (strata); their rays' origin offsets across an element, the first `spread` of them
     /// distinct.
-    per_block_rays: bool,
-    targets: usize,
-    offsets: [(f64, f64); 4],
-    spread: usize,
+    pub(super) per_block_rays: bool,
+    pub(super) targets: usize,
+    pub(super) offsets: [(f64, f64); 4],
+    pub(super) spread: usize,
 }
 
 impl TilePlan<'_> {
     /// The straddle that the receiver in row `r`, lane `l` is, if it is one.
     #[inline(always)]
-    fn straddle(&self, r: usize, l: usize) -> Option<&Straddle> {
+    pub(super) fn straddle(&self, r: usize, l: usize) -> Option<&Straddle> {
         let k = self.pieces_of[r][l];
         (self.straddled && k != NO_STRADDLE).then(|| &self.straddles[k as usize])
     }
 
     /// Row `t`'s coordinate eta in [-1, 1] across the tile.
     #[inline(always)]
-    fn eta(&self, t: f64) -> f64 {
+    pub(super) fn eta(&self, t: f64) -> f64 {
         let (t_lo, t_hi) = self.t_range;
         2.0 * (t - t_lo) / (t_hi - t_lo) - 1.0
     }
@@ -110,23 +108,6 @@ impl TileScratch {
         }
     }
 }
-
-/// One piece of a row's receivers (their free parts' pieces, or the halves of cells the
-/// shooter's plane crosses): per lane where it takes its form factors (local x, y), the
-/// box of those points, its weight, its visibility per target, and where its own rays
-/// leave (points in (s, t), and how many).
-#[derive(Clone, Copy)]
-struct RowPiece {
-    x: [f64; LANES],
-    y: [f64; LANES],
-    bounds: Aabb,
-    weight: [f64; LANES],
-    vis: [[f64; LANES]; 4],
-    origins: [([(f64, f64); 4], usize); LANES],
-}
-
-/// Per lane, a cell the shooter's plane crosses: its two parts in front (`parts_in_front`).
-type Halves = [Option<[(f64, (f64, f64)); 2]>; LANES];
 
 impl ShotContext<'_> {
     /// One band's receivers. Compiled for the kernel's instruction set, so the culling
@@ -245,428 +226,6 @@ impl ShotContext<'_> {
             spread,
         }
     }
-
-    /// The light row `r` of a tile gets at each lane, before its reflectance: over the
-    /// pieces its receivers split into, each piece's weight times the shooter's light
-    /// there. A straddling element takes its form factors at the centroids of the pieces
-    /// of its free part, and its visibility from each piece's ray origins, weighted by
-    /// their shares: its centre may lie under a cover, behind the plane of a face that
-    /// lights the free part, and around a cover's corner one point cannot stand for both
-    /// arms of the L. A row evaluates once per piece of its most divided receiver.
-    #[inline(always)]
-    fn row_light(
-        &self,
-        (sm, info): (&SurfaceMesh, &SurfaceInfo),
-        rec: &Receiving,
-        plan: &TilePlan,
-        r: usize,
-        tile_blocks: &TileBlocks,
-        cache: &mut Option<u32>,
-    ) -> [[f64; LANES]; 3] {
-        let ss = &plan.ss;
-        let t = sm.receiver_t(plan.tile.row0 + r as u32);
-        let mut x = [0.0; LANES];
-        for l in 0..LANES {
-            x[l] = ss[l] * info.sx + t * info.tx;
-        }
-        let y = [t * info.ty; LANES];
-        let row_box = Aabb::from_points(&[sm.shape.point(ss[0], t), sm.shape.point(ss[LANES - 1], t)]);
-        // The row evaluates once per piece of its most divided receiver.
-        let (mut straddles, mut most) = ([None; LANES], 0);
-        if plan.straddled {
-            for (l, st) in straddles.iter_mut().enumerate() {
-                *st = plan.straddle(r, l);
-                if let Some(st) = st {
-                    most = most.max(usize::from(st.piece_count));
-                }
-            }
-        }
-        let mut halves = [None; LANES];
-        self.halves(sm, rec, plan, &straddles, t, &mut halves);
-        if halves.iter().any(Option::is_some) {
-            most = most.max(2);
-        }
-        let mut row = RowPiece {
-            x,
-            y,
-            bounds: row_box,
-            weight: [0.0; LANES],
-            vis: plan.vis[r],
-            origins: [([(0.0, 0.0); 4], plan.spread); LANES],
-        };
-        self.row_origins(sm, plan, r, &mut row.origins);
-        let mut delta = [[0.0f64; LANES]; 3];
-        let pieces = most.max(1);
-        for piece in 0..pieces {
-            // Each piece starts from the row as one piece; the last may take it over.
-            let mut copy;
-            let p = if piece + 1 == pieces {
-                &mut row
-            } else {
-                copy = row;
-                &mut copy
-            };
-            self.piece_of_row((sm, info), rec, plan, (&straddles, &halves), piece, p, cache);
-            let part = self.light_at(sm, rec, plan, t, p, tile_blocks, cache);
-            for (d, part) in delta.iter_mut().zip(&part) {
-                for l in 0..LANES {
-                    d[l] += p.weight[l] * part[l];
-                }
-            }
-        }
-        delta
-    }
-
-    /// For a row (at `t`, its lanes' `straddles`) of a tile the shooter's plane crosses,
-    /// into `halves` per lane whose cell it crosses (and that straddles no cover's edge):
-    /// the two parts of the cell in front, by their height above that plane, whose light
-    /// falls steeply towards it.
-    #[inline(always)]
-    fn halves(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        straddles: &[Option<&Straddle>; LANES],
-        t: f64,
-        halves: &mut Halves,
-    ) {
-        let half_cell = plan.half_cell;
-        if let (Some(h), true, false) = (rec.horizon, plan.crossed, sm.vertex_receivers) {
-            for (l, half) in halves.iter_mut().enumerate() {
-                if straddles[l].is_none() {
-                    let (s0, s1) = (plan.ss[l] - half_cell.0, plan.ss[l] + half_cell.0);
-                    *half = parts_in_front(&h, s0, s1, t - half_cell.1, t + half_cell.1);
-                }
-            }
-        }
-    }
-
-    /// Where each lane's own rays to the finest blocks leave in row `r` (in (s, t)): its
-    /// stratum rays' origins, spread over the element (a penumbra across it lights it in
-    /// part), into `origins`. Only where those rays can be cast.
-    #[inline(always)]
-    fn row_origins(
-        &self,
-        sm: &SurfaceMesh,
-        plan: &TilePlan,
-        r: usize,
-        origins: &mut [([(f64, f64); 4], usize); LANES],
-    ) {
-        let spread = &plan.offsets[..plan.spread];
-        if plan.per_block_rays {
-            let ray_t = sm.ray_t(plan.tile.row0 + r as u32);
-            for ((o, _), &s) in origins.iter_mut().zip(&plan.ray_ss) {
-                for (o, d) in o.iter_mut().zip(spread) {
-                    *o = (s + d.0, ray_t + d.1);
-                }
-            }
-        }
-    }
-
-    /// Makes `p` (the row's receivers as one piece) piece `piece` of its row (its lanes'
-    /// `straddles` and `halves`): a straddling
-    /// receiver's piece of its free part (on its free share only; one of fewer pieces
-    /// repeats its last, at no weight), or a crossed cell's part in front; the rest take
-    /// part in the first piece only.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn piece_of_row(
-        &self,
-        (sm, info): (&SurfaceMesh, &SurfaceInfo),
-        rec: &Receiving,
-        plan: &TilePlan,
-        (straddles, halves): (&[Option<&Straddle>; LANES], &Halves),
-        piece: usize,
-        p: &mut RowPiece,
-        cache: &mut Option<u32>,
-    ) {
-        p.weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
-        if plan.straddled {
-            for (l, st) in straddles.iter().enumerate() {
-                let Some(st) = st else { continue };
-                let count = usize::from(st.piece_count);
-                let free_piece = &st.pieces[piece.min(count - 1)];
-                let (fs, ft) = free_piece.centroid;
-                p.origins[l] = (free_piece.origins, plan.targets);
-                p.x[l] = fs * info.sx + ft * info.tx;
-                p.y[l] = ft * info.ty;
-                p.bounds = p.bounds.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
-                if piece < count {
-                    p.weight[l] = free_piece.share * st.free;
-                    let v = self.piece_visibility(sm, rec, &plan.view, plan.list, free_piece, cache);
-                    for (target, v) in p.vis.iter_mut().zip(v) {
-                        target[l] = v;
-                    }
-                } else {
-                    p.weight[l] = 0.0;
-                }
-            }
-        }
-        if plan.crossed {
-            for (l, half) in halves.iter().enumerate() {
-                let Some(parts) = half else { continue };
-                let (share, (fs, ft)) = parts[piece.min(1)];
-                p.origins[l] = ([(fs, ft); 4], 1);
-                p.x[l] = fs * info.sx + ft * info.tx;
-                p.y[l] = ft * info.ty;
-                p.bounds = p.bounds.union(Aabb::from_points(&[sm.shape.point(fs, ft)]));
-                p.weight[l] = if piece < 2 { share } else { 0.0 };
-            }
-        }
-    }
-
-    /// The light a row piece (of row `t`) gets from the shooter, before its weight and
-    /// reflectance: from the whole shooter where the piece sees it whole, else block by
-    /// block.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn light_at(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        t: f64,
-        p: &RowPiece,
-        tile_blocks: &TileBlocks,
-        cache: &mut Option<u32>,
-    ) -> [[f64; LANES]; 3] {
-        let shooter = self.shooter;
-        let level =
-            if plan.nodes.is_some() { 0 } else { shooter.level_for(p.bounds.distance(&shooter.bounds), rec.levels) };
-        if level == 0 {
-            self.whole_shooter_light(sm, rec, plan, t, p)
-        } else {
-            self.blocks_light(sm, rec, plan, t, p, tile_blocks, cache)
-        }
-    }
-
-    /// A row piece's light from the whole shooter as one polygon, its form factors
-    /// interpolated across a far tile or exact.
-    #[inline(always)]
-    fn whole_shooter_light(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        t: f64,
-        p: &RowPiece,
-    ) -> [[f64; LANES]; 3] {
-        let (x, y) = (&p.x, &p.y);
-        let mut f = [0.0; LANES];
-        if let Some(f8) = &plan.nodes {
-            let ratio = interpolate(&serendipity_basis(&plan.xi, plan.eta(t)), f8);
-            let point = point_form_factor(&rec.point, x, y);
-            for l in 0..LANES {
-                f[l] = ratio[l] * point[l];
-            }
-        } else if let Some(poly) = rec.polygon(0) {
-            self.kernel.row(poly, x, y, &mut f);
-        }
-        let power = self.shooter.blocks[0].power;
-        let v = if sm.has_elements && matches!(plan.view, View::Partial(_) | View::Trace) {
-            ray_weighted_visibility(rec, x, y, &p.vis)
-        } else {
-            target_weighted_visibility(&rec.weights, &p.vis)
-        };
-        let mut part = [[0.0f64; LANES]; 3];
-        for l in 0..LANES {
-            let v = v[l];
-            let fv = f[l] * v;
-            part[0][l] = power.x * fv;
-            part[1][l] = power.y * fv;
-            part[2][l] = power.z * fv;
-        }
-        part
-    }
-
-    /// A row piece's light from the shooter's blocks: the tile's interpolated blocks, then
-    /// depth first from its other blocks (or the whole patch's children): a block at least
-    /// `near` times its size from the row shoots whole, a nearer one as its children
-    /// (prepared for this surface: it is nearer still to it).
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn blocks_light(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        t: f64,
-        p: &RowPiece,
-        tile_blocks: &TileBlocks,
-        cache: &mut Option<u32>,
-    ) -> [[f64; LANES]; 3] {
-        let shooter = self.shooter;
-        let mut part = [[0.0f64; LANES]; 3];
-        let mut stack = [0u16; 4 * MAX_LEVEL + MAX_TILE_BLOCKS];
-        let mut top = 0;
-        if let Some((interpolated, refined)) = plan.split {
-            self.interpolated_light(sm, plan, t, p, &tile_blocks.interpolated[..interpolated], &mut part);
-            stack[..refined].copy_from_slice(&tile_blocks.refined[..refined]);
-            top = refined;
-        } else {
-            let root = &shooter.blocks[0];
-            stack[..usize::from(root.child_count)].copy_from_slice(&root.children[..usize::from(root.child_count)]);
-            top += usize::from(root.child_count);
-        }
-        let mut f = [0.0; LANES];
-        while top > 0 {
-            top -= 1;
-            let b = usize::from(stack[top]);
-            let block = &shooter.blocks[b];
-            let children = usize::from(block.child_count);
-            if children > 0
-                && usize::from(block.level) + 1 < rec.levels
-                && shooter.near * block.size > p.bounds.distance(&block.bounds)
-            {
-                stack[top..top + children].copy_from_slice(&block.children[..children]);
-                top += children;
-                continue;
-            }
-            let Some(poly) = rec.polygon(b) else { continue };
-            self.kernel.row(poly, &p.x, &p.y, &mut f);
-            let own;
-            // (Not to a block centre on or behind the receiving plane, where a ray would
-            // pass behind the receiver: the shooter crosses that plane, and the stratum's
-            // targets lie in front of it.)
-            let vs = if children == 0 && plan.per_block_rays && sm.shape.distance(block.center) > 1e-9 * block.size {
-                own = self.own_block_visibility(sm, rec, plan, p, &f, block, cache);
-                &own
-            } else {
-                &p.vis[stratum_of(sm, block)]
-            };
-            for l in 0..LANES {
-                let fv = f[l] * vs[l];
-                part[0][l] += block.power.x * fv;
-                part[1][l] += block.power.y * fv;
-                part[2][l] += block.power.z * fv;
-            }
-        }
-        part
-    }
-
-    /// Adds to `part` a row piece's light from the tile's `interpolated` blocks, far from
-    /// the whole tile.
-    #[inline(always)]
-    fn interpolated_light(
-        &self,
-        sm: &SurfaceMesh,
-        plan: &TilePlan,
-        t: f64,
-        p: &RowPiece,
-        interpolated: &[InterpolatedBlock],
-        part: &mut [[f64; LANES]; 3],
-    ) {
-        let basis = serendipity_basis(&plan.xi, plan.eta(t));
-        for ib in interpolated {
-            let block = &self.shooter.blocks[usize::from(ib.block)];
-            let point = point_form_factor(&ib.point, &p.x, &p.y);
-            let vs = &p.vis[stratum_of(sm, block)];
-            let ratio = interpolate(&basis, &ib.nodes);
-            for l in 0..LANES {
-                let fv = ratio[l] * point[l] * vs[l];
-                part[0][l] += block.power.x * fv;
-                part[1][l] += block.power.y * fv;
-                part[2][l] += block.power.z * fv;
-            }
-        }
-    }
-
-    /// A finest block's visibility from each lane of a row piece (`f`: its form factors
-    /// there) whose receiver some target is hidden from: its own rays from the lane's ray
-    /// origins, not its stratum's. A narrow gap (a slot between two blocks) shows a
-    /// receiver a sliver of a large shooter, where a stratum's one target sees all of it or
-    /// none. Where every target is seen, the shooter is taken as seen whole (a ray per
-    /// block there too would cost much and change little).
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn own_block_visibility(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        p: &RowPiece,
-        f: &[f64; LANES],
-        block: &Block,
-        cache: &mut Option<u32>,
-    ) -> [f64; LANES] {
-        let mut own = [0.0; LANES];
-        for (l, v) in own.iter_mut().enumerate().take(plan.tile.ncol as usize) {
-            // (A traced view holds the targets' weighted sum, whose rounding may leave it a
-            // hair under 1.)
-            if (0..plan.targets).all(|k| p.vis[k][l] >= 1.0 - 1e-9) {
-                *v = 1.0;
-                continue;
-            }
-            if p.weight[l] == 0.0 || f[l] == 0.0 {
-                continue;
-            }
-            let (st, count) = p.origins[l];
-            let mut points = [DVec3::ZERO; 4];
-            for (p, &(os, ot)) in points.iter_mut().zip(&st[..count]) {
-                *p = sm.shape.point(os, ot);
-            }
-            *v = visibility::unblocked_fraction(self.mesh, &rec.candidates, &points[..count], block.center, cache);
-        }
-        own
-    }
-}
-
-/// The visibility target (stratum) whose rays stand for `block`'s (one target for
-/// receivers without elements).
-#[inline(always)]
-fn stratum_of(sm: &SurfaceMesh, block: &Block) -> usize {
-    if sm.has_elements {
-        usize::from(block.stratum)
-    } else {
-        0
-    }
-}
-
-/// Per lane, the visibility of the shooter's targets (`vr`) weighted each by the light its
-/// ray stands for: its weight times its point-to-point form factor, cos cos / r^2
-/// (Wallace, Elmquist and Haines 1989). Light from a shooter seen at a grazing angle comes
-/// mostly from its parts far from the receiving plane; equal weights would let the rest
-/// decide.
-#[inline(always)]
-fn ray_weighted_visibility(
-    rec: &Receiving,
-    x: &[f64; LANES],
-    y: &[f64; LANES],
-    vr: &[[f64; LANES]; 4],
-) -> [f64; LANES] {
-    let weights = rec.weights;
-    let ns = rec.shooter_normal;
-    let (mut num, mut den, mut plain) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-    for (k, q) in rec.targets_local.iter().enumerate() {
-        for l in 0..LANES {
-            let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z);
-            let r2 = dx * dx + dy * dy + dz * dz;
-            let cs = -(dx * ns.x + dy * ns.y + dz * ns.z);
-            let a = weights[k] * dz.max(0.0) * cs.max(0.0) / (r2 * r2);
-            num[l] += a * vr[k][l];
-            den[l] += a;
-            plain[l] += weights[k] * vr[k][l];
-        }
-    }
-    let mut v = [0.0; LANES];
-    for l in 0..LANES {
-        // (A target at the receiver itself, in scenes whose surfaces cross, would weigh
-        // infinitely: fall back to the weights.)
-        let weighted = num[l] / den[l];
-        v[l] = if den[l] > 0.0 && weighted.is_finite() { weighted } else { plain[l] };
-    }
-    v
-}
-
-/// Per lane, the visibility of the shooter's targets (`vr`) by their `weights`.
-#[inline(always)]
-fn target_weighted_visibility(weights: &[f64; 4], vr: &[[f64; LANES]; 4]) -> [f64; LANES] {
-    let mut v = [0.0; LANES];
-    for l in 0..LANES {
-        v[l] = weights[0] * vr[0][l] + weights[1] * vr[1][l] + weights[2] * vr[2][l] + weights[3] * vr[3][l];
-    }
-    v
 }
 
 /// Adds a row's light `delta` times the reflectance `rho` to its `n` receivers in `out`

@@ -26,9 +26,10 @@
 //! - A shot (`schedule`: bands, slices and the one fork-join) runs three steps per
 //!   receiving surface, the surfaces in parallel, allocation-free once the buffers have
 //!   grown: `receiving` (step 1: the shooter clipped to the surface's plane, occluders and
-//!   shadows), `band` (step 2: per band of rows and tile of receivers, `tile` visibility
-//!   and `interpolate`d or exact form factors, with `horizon` where the shooter's plane
-//!   crosses the surface) and `gather` (step 3: elements and patches).
+//!   shadows), `band` (step 2: per band of rows and tile of receivers, its `tile`
+//!   visibility and `interpolate`d or exact form factors, then each `row`'s light, with
+//!   `horizon` where the shooter's plane crosses the surface) and `gather` (step 3:
+//!   elements and patches).
 //! - `kernel` (the form-factor inner loop), `isa` (the one dispatch over AVX-512, AVX2 and
 //!   portable code), `formfactor`, `visibility`, `contact`, `ambient`: the numerical parts,
 //!   each replaceable on its own.
@@ -51,6 +52,7 @@ mod horizon;
 mod interpolate;
 mod isa;
 mod receiving;
+mod row;
 mod schedule;
 mod shooter;
 mod solver;

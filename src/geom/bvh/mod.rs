@@ -1,22 +1,15 @@
+use std::ops::ControlFlow;
+
 use glam::DVec3;
 
 use super::{Aabb, Hit, Parallelogram, Ray};
+use build::{Builder, MAX_LEAF};
 
-/// Leaves at most this size are always accepted.
-const MAX_LEAF: usize = 4;
-/// Up to this many primitives a leaf is made when the SAH says splitting
-/// does not pay.
-const MAX_SAH_LEAF: usize = 8;
-/// SAH cost of one node traversal relative to one primitive test.
-const TRAVERSAL_COST: f64 = 1.0;
-const BINS: usize = 16;
+mod build;
+
 /// Traversal stack size. A node at depth `d` has at most `d` pending
 /// siblings on the stack, so the tree is kept shallower than this.
 const STACK: usize = 64;
-/// From this depth on, nodes split at the object median, which halves the
-/// count each level: SAH alone can build arbitrarily deep trees on skewed
-/// input (e.g. exponentially spaced primitives).
-const MEDIAN_DEPTH: usize = 32;
 /// Relative margin added to each primitive's box so that box culling stays
 /// conservative with respect to the primitive test's own round-off.
 const BOX_MARGIN: f64 = 1e-9;
@@ -32,8 +25,8 @@ struct Node {
 }
 
 /// A bounding volume hierarchy over a fixed list of parallelograms (binned
-/// SAH build, flattened depth-first node array, iterative traversal with a
-/// fixed-size stack: no allocation per ray).
+/// SAH build, flattened depth-first node array, one iterative traversal with a
+/// fixed-size stack for every query: no allocation per ray).
 #[derive(Clone, Debug)]
 pub struct Bvh {
     prims: Vec<Parallelogram>,
@@ -71,13 +64,37 @@ impl Bvh {
 
     /// Nearest hit with `t` in `(t_min, t_max)`: `(primitive index, hit)`.
     pub fn nearest(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<(usize, Hit)> {
-        let inv_dir = ray.dir.recip();
-        let root = self.nodes.first()?;
-        root.bounds.ray_interval(ray, inv_dir, t_min, t_max)?;
-        let mut best: Option<(usize, Hit)> = None;
-        let mut t_best = t_max;
-        // Pending far children with their entry distance, so that those
-        // beyond the current best hit are skipped when popped.
+        let mut query = Nearest { ray, inv_dir: ray.dir.recip(), t_min, t_best: t_max, best: None };
+        self.traverse(&mut query);
+        query.best
+    }
+
+    /// Any hit with `t` in `(t_min, t_max)` on a primitive that `skip` does
+    /// not exclude; returns that primitive's index (the first found, not
+    /// necessarily the nearest). For shadow rays: `skip` typically excludes
+    /// the surfaces at the ray's two ends.
+    pub fn any_hit(&self, ray: &Ray, t_min: f64, t_max: f64, skip: impl Fn(usize) -> bool) -> Option<usize> {
+        let mut query = AnyHit { ray, inv_dir: ray.dir.recip(), t_min, t_max, skip, found: None };
+        self.traverse(&mut query);
+        query.found
+    }
+
+    /// Calls `f` with the index of every primitive whose (slightly padded) box overlaps
+    /// `query`, in leaf order (deterministic for a given tree). Allocation-free.
+    pub fn overlapping(&self, query: &Aabb, f: impl FnMut(usize)) {
+        self.traverse(&mut Overlapping { query, f });
+    }
+
+    /// Walks the tree for `query`: depth first, the nearer child of a node first, its
+    /// other child kept on a fixed-size stack (no allocation) until `query` closes it;
+    /// the leaves' primitives in leaf order.
+    #[inline]
+    fn traverse(&self, query: &mut impl Query) {
+        let Some(root) = self.nodes.first() else { return };
+        if query.enter(&root.bounds).is_none() {
+            return;
+        }
+        // Pending far children with their entry distance.
         let mut stack = [(0usize, 0.0f64); STACK];
         let mut sp = 0;
         let mut node = 0;
@@ -85,16 +102,13 @@ impl Bvh {
             let n = &self.nodes[node];
             if n.count > 0 {
                 for k in n.start..n.start + n.count {
-                    if let Some(h) = self.leaf_prims[k].intersect(ray, t_min, t_best) {
-                        t_best = h.t;
-                        best = Some((self.order[k], h));
+                    if query.leaf(self.order[k], &self.leaf_prims[k]).is_break() {
+                        return;
                     }
                 }
             } else {
                 let (left, right) = (node + 1, n.start);
-                let enter =
-                    |c: usize| self.nodes[c].bounds.ray_interval(ray, inv_dir, t_min, t_best).map(|(enter, _)| enter);
-                match (enter(left), enter(right)) {
+                match (query.enter(&self.nodes[left].bounds), query.enter(&self.nodes[right].bounds)) {
                     (Some(tl), Some(tr)) => {
                         let (near, far, t_far) = if tl <= tr { (left, right, tr) } else { (right, left, tl) };
                         stack[sp] = (far, t_far);
@@ -115,110 +129,15 @@ impl Bvh {
             }
             loop {
                 if sp == 0 {
-                    return best;
+                    return;
                 }
                 sp -= 1;
                 let (pending, t_enter) = stack[sp];
-                if t_enter <= t_best {
+                if query.open(t_enter) {
                     node = pending;
                     break;
                 }
             }
-        }
-    }
-
-    /// Any hit with `t` in `(t_min, t_max)` on a primitive that `skip` does
-    /// not exclude; returns that primitive's index (the first found, not
-    /// necessarily the nearest). For shadow rays: `skip` typically excludes
-    /// the surfaces at the ray's two ends.
-    pub fn any_hit(&self, ray: &Ray, t_min: f64, t_max: f64, skip: impl Fn(usize) -> bool) -> Option<usize> {
-        let inv_dir = ray.dir.recip();
-        let root = self.nodes.first()?;
-        root.bounds.ray_interval(ray, inv_dir, t_min, t_max)?;
-        let mut stack = [0usize; STACK];
-        let mut sp = 0;
-        let mut node = 0;
-        loop {
-            let n = &self.nodes[node];
-            if n.count > 0 {
-                for k in n.start..n.start + n.count {
-                    let i = self.order[k];
-                    if !skip(i) && self.leaf_prims[k].intersect(ray, t_min, t_max).is_some() {
-                        return Some(i);
-                    }
-                }
-            } else {
-                let (left, right) = (node + 1, n.start);
-                let hits = |c: usize| self.nodes[c].bounds.ray_interval(ray, inv_dir, t_min, t_max).is_some();
-                match (hits(left), hits(right)) {
-                    (true, true) => {
-                        stack[sp] = right;
-                        sp += 1;
-                        node = left;
-                        continue;
-                    }
-                    (true, false) => {
-                        node = left;
-                        continue;
-                    }
-                    (false, true) => {
-                        node = right;
-                        continue;
-                    }
-                    (false, false) => {}
-                }
-            }
-            if sp == 0 {
-                return None;
-            }
-            sp -= 1;
-            node = stack[sp];
-        }
-    }
-
-    /// Calls `f` with the index of every primitive whose (slightly padded) box overlaps
-    /// `query`, in leaf order (deterministic for a given tree). Allocation-free.
-    pub fn overlapping(&self, query: &Aabb, mut f: impl FnMut(usize)) {
-        if self.nodes.is_empty() || !boxes_overlap(&self.nodes[0].bounds, query) {
-            return;
-        }
-        let mut stack = [0usize; STACK];
-        let mut sp = 0;
-        let mut node = 0;
-        loop {
-            let n = &self.nodes[node];
-            if n.count > 0 {
-                for k in n.start..n.start + n.count {
-                    if boxes_overlap(&padded_bounds(&self.leaf_prims[k]), query) {
-                        f(self.order[k]);
-                    }
-                }
-            } else {
-                let (left, right) = (node + 1, n.start);
-                match (boxes_overlap(&self.nodes[left].bounds, query), boxes_overlap(&self.nodes[right].bounds, query))
-                {
-                    (true, true) => {
-                        stack[sp] = right;
-                        sp += 1;
-                        node = left;
-                        continue;
-                    }
-                    (true, false) => {
-                        node = left;
-                        continue;
-                    }
-                    (false, true) => {
-                        node = right;
-                        continue;
-                    }
-                    (false, false) => {}
-                }
-            }
-            if sp == 0 {
-                return;
-            }
-            sp -= 1;
-            node = stack[sp];
         }
     }
 
@@ -237,6 +156,97 @@ impl Bvh {
     }
 }
 
+/// What one walk of the tree asks (`Bvh::traverse`).
+trait Query {
+    /// Where the query enters a node's `bounds` (nearer children are visited first), or
+    /// `None` if it cannot meet anything inside.
+    fn enter(&self, bounds: &Aabb) -> Option<f64>;
+    /// Whether a pending node entered at `t` can still matter.
+    fn open(&self, _t: f64) -> bool {
+        true
+    }
+    /// Visits primitive `index` (`prim`); `Break` ends the walk.
+    fn leaf(&mut self, index: usize, prim: &Parallelogram) -> ControlFlow<()>;
+}
+
+/// The nearest hit so far, `t_best` its distance (no hit: the ray's end).
+struct Nearest<'a> {
+    ray: &'a Ray,
+    inv_dir: DVec3,
+    t_min: f64,
+    t_best: f64,
+    best: Option<(usize, Hit)>,
+}
+
+impl Query for Nearest<'_> {
+    #[inline]
+    fn enter(&self, bounds: &Aabb) -> Option<f64> {
+        bounds.ray_interval(self.ray, self.inv_dir, self.t_min, self.t_best).map(|(enter, _)| enter)
+    }
+
+    /// A node entered beyond the best hit cannot hold a nearer one.
+    #[inline]
+    fn open(&self, t: f64) -> bool {
+        t <= self.t_best
+    }
+
+    #[inline]
+    fn leaf(&mut self, index: usize, prim: &Parallelogram) -> ControlFlow<()> {
+        if let Some(h) = prim.intersect(self.ray, self.t_min, self.t_best) {
+            self.t_best = h.t;
+            self.best = Some((index, h));
+        }
+        ControlFlow::Continue(())
+    }
+}
+
+/// The first hit on a primitive `skip` does not exclude; boxes are visited in tree order.
+struct AnyHit<'a, F> {
+    ray: &'a Ray,
+    inv_dir: DVec3,
+    t_min: f64,
+    t_max: f64,
+    skip: F,
+    found: Option<usize>,
+}
+
+impl<F: Fn(usize) -> bool> Query for AnyHit<'_, F> {
+    #[inline]
+    fn enter(&self, bounds: &Aabb) -> Option<f64> {
+        bounds.ray_interval(self.ray, self.inv_dir, self.t_min, self.t_max).map(|_| 0.0)
+    }
+
+    #[inline]
+    fn leaf(&mut self, index: usize, prim: &Parallelogram) -> ControlFlow<()> {
+        if !(self.skip)(index) && prim.intersect(self.ray, self.t_min, self.t_max).is_some() {
+            self.found = Some(index);
+            return ControlFlow::Break(());
+        }
+        ControlFlow::Continue(())
+    }
+}
+
+/// Every primitive whose padded box overlaps `query`, in tree order.
+struct Overlapping<'a, F> {
+    query: &'a Aabb,
+    f: F,
+}
+
+impl<F: FnMut(usize)> Query for Overlapping<'_, F> {
+    #[inline]
+    fn enter(&self, bounds: &Aabb) -> Option<f64> {
+        boxes_overlap(bounds, self.query).then_some(0.0)
+    }
+
+    #[inline]
+    fn leaf(&mut self, index: usize, prim: &Parallelogram) -> ControlFlow<()> {
+        if boxes_overlap(&padded_bounds(prim), self.query) {
+            (self.f)(index);
+        }
+        ControlFlow::Continue(())
+    }
+}
+
 /// Closed boxes overlap (touching counts).
 fn boxes_overlap(a: &Aabb, b: &Aabb) -> bool {
     a.min.cmple(b.max).all() && b.min.cmple(a.max).all()
@@ -248,125 +258,6 @@ fn padded_bounds(p: &Parallelogram) -> Aabb {
     let b = p.aabb();
     let scale = b.extent().max_element() + b.min.abs().max(b.max.abs()).max_element();
     b.padded(BOX_MARGIN * scale)
-}
-
-struct Builder<'a> {
-    bounds: &'a [Aabb],
-    centroids: &'a [DVec3],
-    order: Vec<usize>,
-    nodes: Vec<Node>,
-}
-
-impl Builder<'_> {
-    /// Builds the subtree over `order[start..end]` (non-empty) and returns
-    /// its node index. Recursion depth is bounded by `STACK`.
-    fn build(&mut self, start: usize, end: usize, depth: usize) -> usize {
-        let index = self.nodes.len();
-        let items = &self.order[start..end];
-        let bounds = items.iter().fold(Aabb::EMPTY, |b, &i| b.union(self.bounds[i]));
-        let count = end - start;
-        self.nodes.push(Node { bounds, start, count });
-        if count <= MAX_LEAF || depth + 1 >= STACK {
-            return index;
-        }
-        let centroid_bounds = items.iter().fold(Aabb::EMPTY, |b, &i| b.grow(self.centroids[i]));
-        let extent = centroid_bounds.extent();
-        let axis = if extent.x >= extent.y && extent.x >= extent.z {
-            0
-        } else if extent.y >= extent.z {
-            1
-        } else {
-            2
-        };
-        let mid = if depth >= MEDIAN_DEPTH || extent[axis] <= 0.0 {
-            self.median_split(start, end, axis)
-        } else {
-            match self.sah_split(start, end, axis, &centroid_bounds, &bounds) {
-                Some(mid) => mid,
-                None if count <= MAX_SAH_LEAF => return index,
-                None => self.median_split(start, end, axis),
-            }
-        };
-        self.build(start, mid, depth + 1);
-        let right = self.build(mid, end, depth + 1);
-        self.nodes[index].start = right;
-        self.nodes[index].count = 0;
-        index
-    }
-
-    /// Partitions at the object median along `axis`; always splits in two
-    /// non-empty halves, whatever the centroids.
-    fn median_split(&mut self, start: usize, end: usize, axis: usize) -> usize {
-        let mid = start + (end - start) / 2;
-        let centroids = self.centroids;
-        self.order[start..end]
-            .select_nth_unstable_by(mid - start, |&a, &b| centroids[a][axis].total_cmp(&centroids[b][axis]));
-        mid
-    }
-
-    /// Binned SAH split along `axis` (whose centroid extent is > 0).
-    /// Partitions `order[start..end]` and returns the split point, or `None`
-    /// if no split beats a leaf.
-    fn sah_split(
-        &mut self,
-        start: usize,
-        end: usize,
-        axis: usize,
-        centroid_bounds: &Aabb,
-        node_bounds: &Aabb,
-    ) -> Option<usize> {
-        let lo = centroid_bounds.min[axis];
-        let scale = BINS as f64 / (centroid_bounds.max[axis] - lo);
-        let centroids = self.centroids;
-        // The smallest centroid lands in bin 0 and the largest in the last,
-        // so every candidate split has both sides non-empty.
-        let bin_of = |i: usize| (((centroids[i][axis] - lo) * scale) as usize).min(BINS - 1);
-        let mut bin_bounds = [Aabb::EMPTY; BINS];
-        let mut bin_count = [0usize; BINS];
-        for &i in &self.order[start..end] {
-            let b = bin_of(i);
-            bin_bounds[b] = bin_bounds[b].union(self.bounds[i]);
-            bin_count[b] += 1;
-        }
-        // right_cost[k]: SAH term of bins k.. (for splits before bin k).
-        let mut right_cost = [0.0f64; BINS];
-        let (mut acc, mut n) = (Aabb::EMPTY, 0usize);
-        for k in (1..BINS).rev() {
-            acc = acc.union(bin_bounds[k]);
-            n += bin_count[k];
-            right_cost[k] = acc.surface_area() * n as f64;
-        }
-        let (mut acc, mut n) = (Aabb::EMPTY, 0usize);
-        let (mut split, mut cost) = (0, f64::INFINITY);
-        for k in 1..BINS {
-            acc = acc.union(bin_bounds[k - 1]);
-            n += bin_count[k - 1];
-            let c = acc.surface_area() * n as f64 + right_cost[k];
-            if c < cost {
-                (split, cost) = (k, c);
-            }
-        }
-        if split == 0 {
-            return None;
-        }
-        // Costs are unnormalised (times the node's area) so that a flat node
-        // (area 0) does not divide by zero.
-        let area = node_bounds.surface_area();
-        let leaf_cost = (end - start) as f64 * area;
-        if TRAVERSAL_COST * area + cost >= leaf_cost && end - start <= MAX_SAH_LEAF {
-            return None;
-        }
-        let (mut i, mut j) = (start, end);
-        while i < j {
-            if bin_of(self.order[i]) < split {
-                i += 1;
-            } else {
-                j -= 1;
-                self.order.swap(i, j);
-            }
-        }
-        (i > start && i < end).then_some(i)
-    }
 }
 
 #[cfg(test)]
