@@ -16,7 +16,7 @@ use super::schedule::{tile_span, Band, BandSlices};
 use super::shooter::Shooter;
 use super::straddle::{tile_straddles, Straddle, NO_STRADDLE};
 use super::surfaces::SurfaceInfo;
-use super::tile::{Tile, Vec16, View};
+use super::tile::{Tile, TileShadows, View};
 use super::tuning::{BAND_ROWS, MAX_TILE_SHADOWS};
 use crate::mesh::{Mesh, SurfaceMesh};
 
@@ -45,7 +45,7 @@ pub(super) struct TilePlan<'b> {
     /// Its view of the shooter, the shadows it tests, and per row, lane and target its
     /// receivers' visibility.
     pub(super) view: View,
-    pub(super) list: Vec16<'b>,
+    pub(super) list: TileShadows<'b>,
     pub(super) vis: &'b [[[f64; LANES]; 4]; LANES],
     /// Its receivers whose cells a cover's edge crosses: per row and lane, which of
     /// `straddles` each is (`NO_STRADDLE`: none); `straddled`: any.
@@ -233,9 +233,9 @@ impl ShotContext<'_> {
 #[inline(always)]
 fn apply(out: &mut BandSlices, row: usize, n: usize, rho: DVec3, delta: &[[f64; LANES]; 3]) {
     for (channel, dchannel, (rho, d)) in [
-        (&mut *out.r, &mut *out.dr, (rho.x, &delta[0])),
-        (&mut *out.g, &mut *out.dg, (rho.y, &delta[1])),
-        (&mut *out.b, &mut *out.db, (rho.z, &delta[2])),
+        (&mut *out.radiosity.r, &mut *out.delta.r, (rho.x, &delta[0])),
+        (&mut *out.radiosity.g, &mut *out.delta.g, (rho.y, &delta[1])),
+        (&mut *out.radiosity.b, &mut *out.delta.b, (rho.z, &delta[2])),
     ] {
         if n == LANES {
             let (c, dc) = (&mut channel[row..row + LANES], &mut dchannel[row..row + LANES]);

@@ -2,12 +2,9 @@
 //! surface they cover gets no light and sends none. So a shooting block of elements that
 //! a cover's edge crosses sends its light from its uncovered part, and an element a
 //! cover's edge crosses receives on its free share only, as its rays from there see.
-//!
-//! Without this, a floor element across a block's footprint shot its light (the light
-//! its receiver got, spread over the element) from the whole element, half of it under
-//! the block, and the block's face beside it, which sees only the part in front of its
-//! plane, got half the light of the floor next to it: a block face on a floor of
-//! elements its size was 4% dark when the element centres fell under the block.
+//! Shot from the whole element, half of it under the block, a floor element's light would
+//! reach the block's face beside it only from the part in front of the face's plane, and
+//! the face would get half the light of the floor next to it.
 
 use crate::geom::Bvh;
 
@@ -94,8 +91,8 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
 }
 
 /// As [`uncovered`], but where one cover alone meets the rectangle and leaves it a free
-/// part no convex cut holds (an L around the cover's corner: the cut kept one arm and
-/// sent the other's light from it, beside the face the arm runs along), the part is the
+/// part no convex cut holds (an L around the cover's corner: the cut keeps one arm and
+/// sends the other's light from it, beside the face the arm runs along), the part is the
 /// whole free part, as one polygon of up to [`PART_VERTICES`] vertices (not convex:
 /// point-to-polygon form factors do not need it), with `ratio` its share.
 pub fn uncovered_exact(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncovered {
@@ -496,7 +493,7 @@ mod tests {
     #[test]
     fn a_rectangle_a_covers_corner_takes_a_corner_of_sends_its_light_from_the_whole_l() {
         // The unit square less its upper right quarter: the L of six vertices, area 3/4
-        // (the convex cut kept half of the square).
+        // (the convex cut keeps half of the square).
         let corner = counter_clockwise([(0.5, 0.5), (2.0, 0.5), (2.0, 2.0), (0.5, 2.0)]);
         match uncovered_exact(0.0, 1.0, 0.0, 1.0, &[corner]) {
             Uncovered::Part { vertices, count, ratio, free } => {

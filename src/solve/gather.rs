@@ -7,7 +7,7 @@ use glam::DVec3;
 
 use super::isa::{self, Kernel};
 use super::kernel::LANES;
-use super::schedule::Rect;
+use super::schedule::{ChannelsMut, Rect};
 use super::surfaces::SurfaceInfo;
 use crate::mesh::{Mesh, SurfaceMesh};
 
@@ -30,9 +30,7 @@ pub(super) struct GatherSlices<'a> {
     pub(super) radiosity: &'a mut [DVec3],
     pub(super) unshot: &'a mut [DVec3],
     pub(super) power: &'a mut [f64],
-    pub(super) ur: &'a mut [f64],
-    pub(super) ug: &'a mut [f64],
-    pub(super) ub: &'a mut [f64],
+    pub(super) elements: ChannelsMut<'a>,
 }
 
 impl<'a> GatherSlices<'a> {
@@ -41,12 +39,10 @@ impl<'a> GatherSlices<'a> {
         let (r1, r2) = self.radiosity.split_at_mut(patches);
         let (u1, u2) = self.unshot.split_at_mut(patches);
         let (p1, p2) = self.power.split_at_mut(patches);
-        let (ur1, ur2) = self.ur.split_at_mut(elements);
-        let (ug1, ug2) = self.ug.split_at_mut(elements);
-        let (ub1, ub2) = self.ub.split_at_mut(elements);
+        let (e1, e2) = self.elements.split_at(elements);
         (
-            GatherSlices { radiosity: r1, unshot: u1, power: p1, ur: ur1, ug: ug1, ub: ub1 },
-            GatherSlices { radiosity: r2, unshot: u2, power: p2, ur: ur2, ug: ug2, ub: ub2 },
+            GatherSlices { radiosity: r1, unshot: u1, power: p1, elements: e1 },
+            GatherSlices { radiosity: r2, unshot: u2, power: p2, elements: e2 },
         )
     }
 }
@@ -97,10 +93,20 @@ struct PatchAt {
     e0: usize,
 }
 
+impl PatchAt {
+    /// Its first receiver within `fine` (increments of surface `sm`'s receivers) and the
+    /// surface's receivers across.
+    #[inline(always)]
+    fn receivers(&self, sm: &SurfaceMesh, fine: &Increments) -> (usize, usize) {
+        let [m, n] = sm.elements;
+        (sm.receiver(self.pi * m, self.pj * n) - fine.base, sm.receiver_grid().0 as usize)
+    }
+}
+
 #[inline(always)]
 fn gather_patches(ctx: &GatherContext, s: usize, d: &SurfaceIncrements, out: GatherSlices) {
     let mesh = ctx.mesh;
-    let GatherSlices { radiosity, unshot, power, ur, ug, ub } = out;
+    let GatherSlices { radiosity, unshot, power, elements: ChannelsMut { r: ur, g: ug, b: ub } } = out;
     let sm = &mesh.surfaces[s];
     let info = &ctx.surfaces[s];
     let (first_patch, first_element) = (sm.first_patch as usize, sm.first_element as usize);
@@ -180,12 +186,11 @@ fn gather_vertices(
     sm: &SurfaceMesh,
     info: &SurfaceInfo,
     fine: &Increments,
-    PatchAt { pi, pj, e0 }: PatchAt,
+    patch: PatchAt,
     [ur, ug, ub]: [&mut [f64]; 3],
 ) -> (DVec3, f64) {
     let [m, n] = sm.elements;
-    let cols = sm.receiver_grid().0 as usize;
-    let base = sm.receiver(pi * m, pj * n) - fine.base;
+    let ((base, cols), e0) = (patch.receivers(sm, fine), patch.e0);
     let corners = &info.corner_weights;
     let mut sum = DVec3::ZERO;
     let mut sizes = Lanes::default();
@@ -212,15 +217,9 @@ fn gather_vertices(
 /// centre's, row by row in slices that line up, so the loop vectorises (and sums in lanes:
 /// one running sum would chain every addition).
 #[inline(always)]
-fn gather_centres(
-    sm: &SurfaceMesh,
-    fine: &Increments,
-    PatchAt { pi, pj, e0 }: PatchAt,
-    [ur, ug, ub]: [&mut [f64]; 3],
-) -> (DVec3, f64) {
+fn gather_centres(sm: &SurfaceMesh, fine: &Increments, patch: PatchAt, [ur, ug, ub]: [&mut [f64]; 3]) -> (DVec3, f64) {
     let [m, n] = sm.elements;
-    let cols = sm.receiver_grid().0 as usize;
-    let base = sm.receiver(pi * m, pj * n) - fine.base;
+    let ((base, cols), e0) = (patch.receivers(sm, fine), patch.e0);
     let m = m as usize;
     let (mut sizes, mut sr, mut sg, mut sb) = (Lanes::default(), Lanes::default(), Lanes::default(), Lanes::default());
     for j in 0..n as usize {

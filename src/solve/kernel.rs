@@ -172,8 +172,8 @@ impl Arith for Separate {
 /// (relative, 5.6e-12). A form factor sums three to eight such angles, each times a
 /// cosine, over 2 pi: it is off by at most 1e-12. That is far below what any test or
 /// figure asks (1e-6 of a form factor), and costs 13 multiply-adds, not the 19 of
-/// SLEEF's 1-ulp `atan2k` (`cargo bench --bench solve -- kernel`, AVX2: 21 to 19 ns per
-/// receiver). Highest coefficient first.
+/// SLEEF's 1-ulp `atan2k` (`cargo bench --bench solve -- kernel` measures the kernel).
+/// Highest coefficient first.
 const ATAN_COEFFICIENTS: [f64; 13] = [
     -0.000_246_809_222_261_390_46,
     0.002_029_686_738_592_939_6,
@@ -234,10 +234,9 @@ fn row<A: Arith>(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [
             let r = c2.sqrt();
             // theta = atan2(r, d) in [0, pi], from atan on [0, 1].
             let ad = d.abs();
-            // (As max and min, not as selects on `r > ad`: LLVM carried those selects
-            // through the arithmetic below and computed the division and the arctangent
-            // for both cases; `cargo bench --bench solve -- kernel`, AVX2: 31 to 21 ns
-            // per receiver.)
+            // (As max and min, not as selects on `r > ad`: LLVM carries such selects
+            // through the arithmetic below and computes the division and the arctangent
+            // for both cases.)
             let big = r.max(ad);
             let small = r.min(ad);
             let inv = 1.0 / (big * r);

@@ -34,6 +34,19 @@ struct RowPiece {
     origins: [([(f64, f64); 4], usize); LANES],
 }
 
+/// The row being lit: its surface (grid and facts), the surface's step 1, its tile's
+/// plan and blocks, its row within the tile and its t.
+#[derive(Clone, Copy)]
+struct RowAt<'a> {
+    sm: &'a SurfaceMesh,
+    info: &'a SurfaceInfo,
+    rec: &'a Receiving,
+    plan: &'a TilePlan<'a>,
+    tile_blocks: &'a TileBlocks,
+    r: usize,
+    t: f64,
+}
+
 /// Per lane, a cell the shooter's plane crosses: its two parts in front (`parts_in_front`).
 type Halves = [Option<[(f64, (f64, f64)); 2]>; LANES];
 
@@ -62,8 +75,8 @@ impl ShotContext<'_> {
             x[l] = ss[l] * info.sx + t * info.tx;
         }
         let y = [t * info.ty; LANES];
+        let row_at = RowAt { sm, info, rec, plan, tile_blocks, r, t };
         let row_box = Aabb::from_points(&[sm.shape.point(ss[0], t), sm.shape.point(ss[LANES - 1], t)]);
-        // The row evaluates once per piece of its most divided receiver.
         let (mut straddles, mut most) = ([None; LANES], 0);
         if plan.straddled {
             for (l, st) in straddles.iter_mut().enumerate() {
@@ -74,7 +87,7 @@ impl ShotContext<'_> {
             }
         }
         let mut halves = [None; LANES];
-        self.halves(sm, rec, plan, &straddles, t, &mut halves);
+        self.halves(&row_at, &straddles, &mut halves);
         if halves.iter().any(Option::is_some) {
             most = most.max(2);
         }
@@ -86,7 +99,7 @@ impl ShotContext<'_> {
             vis: plan.vis[r],
             origins: [([(0.0, 0.0); 4], plan.spread); LANES],
         };
-        self.row_origins(sm, plan, r, &mut row.origins);
+        self.row_origins(&row_at, &mut row.origins);
         let mut delta = [[0.0f64; LANES]; 3];
         let pieces = most.max(1);
         for piece in 0..pieces {
@@ -98,8 +111,8 @@ impl ShotContext<'_> {
                 copy = row;
                 &mut copy
             };
-            self.piece_of_row((sm, info), rec, plan, (&straddles, &halves), piece, p, cache);
-            let part = self.light_at(sm, rec, plan, t, p, tile_blocks, cache);
+            self.piece_of_row(&row_at, (&straddles, &halves), piece, p, cache);
+            let part = self.light_at(&row_at, p, cache);
             for (d, part) in delta.iter_mut().zip(&part) {
                 for l in 0..LANES {
                     d[l] += p.weight[l] * part[l];
@@ -109,20 +122,13 @@ impl ShotContext<'_> {
         delta
     }
 
-    /// For a row (at `t`, its lanes' `straddles`) of a tile the shooter's plane crosses,
-    /// into `halves` per lane whose cell it crosses (and that straddles no cover's edge):
+    /// For a row of a tile the shooter's plane crosses (its lanes' `straddles`), into
+    /// `halves` per lane whose cell it crosses (and that straddles no cover's edge):
     /// the two parts of the cell in front, by their height above that plane, whose light
     /// falls steeply towards it.
     #[inline(always)]
-    fn halves(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        straddles: &[Option<&Straddle>; LANES],
-        t: f64,
-        halves: &mut Halves,
-    ) {
+    fn halves(&self, row: &RowAt, straddles: &[Option<&Straddle>; LANES], halves: &mut Halves) {
+        let RowAt { sm, rec, plan, t, .. } = *row;
         let half_cell = plan.half_cell;
         if let (Some(h), true, false) = (rec.horizon, plan.crossed, sm.vertex_receivers) {
             for (l, half) in halves.iter_mut().enumerate() {
@@ -134,17 +140,12 @@ impl ShotContext<'_> {
         }
     }
 
-    /// Where each lane's own rays to the finest blocks leave in row `r` (in (s, t)): its
+    /// Where each lane's own rays to the finest blocks leave in `row` (in (s, t)): its
     /// stratum rays' origins, spread over the element (a penumbra across it lights it in
     /// part), into `origins`. Only where those rays can be cast.
     #[inline(always)]
-    fn row_origins(
-        &self,
-        sm: &SurfaceMesh,
-        plan: &TilePlan,
-        r: usize,
-        origins: &mut [([(f64, f64); 4], usize); LANES],
-    ) {
+    fn row_origins(&self, row: &RowAt, origins: &mut [([(f64, f64); 4], usize); LANES]) {
+        let RowAt { sm, plan, r, .. } = *row;
         let spread = &plan.offsets[..plan.spread];
         if plan.per_block_rays {
             let ray_t = sm.ray_t(plan.tile.row0 + r as u32);
@@ -156,23 +157,21 @@ impl ShotContext<'_> {
         }
     }
 
-    /// Makes `p` (the row's receivers as one piece) piece `piece` of its row (its lanes'
-    /// `straddles` and `halves`): a straddling
-    /// receiver's piece of its free part (on its free share only; one of fewer pieces
-    /// repeats its last, at no weight), or a crossed cell's part in front; the rest take
-    /// part in the first piece only.
-    #[allow(clippy::too_many_arguments)]
+    /// Makes `p` (the row's receivers as one piece) piece `piece` of its row, whose lanes
+    /// straddle as `straddles` and split as `halves` say: a straddling receiver's piece of
+    /// its free part (on its free share only; one of fewer pieces repeats its last, at no
+    /// weight), or a crossed cell's part in front; the rest take part in the first piece
+    /// only.
     #[inline(always)]
     fn piece_of_row(
         &self,
-        (sm, info): (&SurfaceMesh, &SurfaceInfo),
-        rec: &Receiving,
-        plan: &TilePlan,
+        row: &RowAt,
         (straddles, halves): (&[Option<&Straddle>; LANES], &Halves),
         piece: usize,
         p: &mut RowPiece,
         cache: &mut Option<u32>,
     ) {
+        let RowAt { sm, info, rec, plan, .. } = *row;
         p.weight = [if piece == 0 { 1.0 } else { 0.0 }; LANES];
         if plan.straddled {
             for (l, st) in straddles.iter().enumerate() {
@@ -208,42 +207,27 @@ impl ShotContext<'_> {
         }
     }
 
-    /// The light a row piece (of row `t`) gets from the shooter, before its weight and
+    /// The light a piece of `row` gets from the shooter, before its weight and
     /// reflectance: from the whole shooter where the piece sees it whole, else block by
     /// block.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn light_at(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        t: f64,
-        p: &RowPiece,
-        tile_blocks: &TileBlocks,
-        cache: &mut Option<u32>,
-    ) -> [[f64; LANES]; 3] {
+    fn light_at(&self, row: &RowAt, p: &RowPiece, cache: &mut Option<u32>) -> [[f64; LANES]; 3] {
+        let RowAt { rec, plan, .. } = *row;
         let shooter = self.shooter;
         let level =
             if plan.nodes.is_some() { 0 } else { shooter.level_for(p.bounds.distance(&shooter.bounds), rec.levels) };
         if level == 0 {
-            self.whole_shooter_light(sm, rec, plan, t, p)
+            self.whole_shooter_light(row, p)
         } else {
-            self.blocks_light(sm, rec, plan, t, p, tile_blocks, cache)
+            self.blocks_light(row, p, cache)
         }
     }
 
     /// A row piece's light from the whole shooter as one polygon, its form factors
     /// interpolated across a far tile or exact.
     #[inline(always)]
-    fn whole_shooter_light(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        t: f64,
-        p: &RowPiece,
-    ) -> [[f64; LANES]; 3] {
+    fn whole_shooter_light(&self, row: &RowAt, p: &RowPiece) -> [[f64; LANES]; 3] {
+        let RowAt { sm, rec, plan, t, .. } = *row;
         let (x, y) = (&p.x, &p.y);
         let mut f = [0.0; LANES];
         if let Some(f8) = &plan.nodes {
@@ -276,24 +260,15 @@ impl ShotContext<'_> {
     /// depth first from its other blocks (or the whole patch's children): a block at least
     /// `near` times its size from the row shoots whole, a nearer one as its children
     /// (prepared for this surface: it is nearer still to it).
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn blocks_light(
-        &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
-        t: f64,
-        p: &RowPiece,
-        tile_blocks: &TileBlocks,
-        cache: &mut Option<u32>,
-    ) -> [[f64; LANES]; 3] {
+    fn blocks_light(&self, row: &RowAt, p: &RowPiece, cache: &mut Option<u32>) -> [[f64; LANES]; 3] {
+        let RowAt { sm, rec, plan, tile_blocks, .. } = *row;
         let shooter = self.shooter;
         let mut part = [[0.0f64; LANES]; 3];
         let mut stack = [0u16; 4 * MAX_LEVEL + MAX_TILE_BLOCKS];
         let mut top = 0;
         if let Some((interpolated, refined)) = plan.split {
-            self.interpolated_light(sm, plan, t, p, &tile_blocks.interpolated[..interpolated], &mut part);
+            self.interpolated_light(row, p, &tile_blocks.interpolated[..interpolated], &mut part);
             stack[..refined].copy_from_slice(&tile_blocks.refined[..refined]);
             top = refined;
         } else {
@@ -322,7 +297,7 @@ impl ShotContext<'_> {
             // pass behind the receiver: the shooter crosses that plane, and the stratum's
             // targets lie in front of it.)
             let vs = if children == 0 && plan.per_block_rays && sm.shape.distance(block.center) > 1e-9 * block.size {
-                own = self.own_block_visibility(sm, rec, plan, p, &f, block, cache);
+                own = self.own_block_visibility(row, p, &f, block, cache);
                 &own
             } else {
                 &p.vis[stratum_of(sm, block)]
@@ -342,13 +317,12 @@ impl ShotContext<'_> {
     #[inline(always)]
     fn interpolated_light(
         &self,
-        sm: &SurfaceMesh,
-        plan: &TilePlan,
-        t: f64,
+        row: &RowAt,
         p: &RowPiece,
         interpolated: &[InterpolatedBlock],
         part: &mut [[f64; LANES]; 3],
     ) {
+        let RowAt { sm, plan, t, .. } = *row;
         let basis = serendipity_basis(&plan.xi, plan.eta(t));
         for ib in interpolated {
             let block = &self.shooter.blocks[usize::from(ib.block)];
@@ -370,18 +344,16 @@ impl ShotContext<'_> {
     /// receiver a sliver of a large shooter, where a stratum's one target sees all of it or
     /// none. Where every target is seen, the shooter is taken as seen whole (a ray per
     /// block there too would cost much and change little).
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn own_block_visibility(
         &self,
-        sm: &SurfaceMesh,
-        rec: &Receiving,
-        plan: &TilePlan,
+        row: &RowAt,
         p: &RowPiece,
         f: &[f64; LANES],
         block: &Block,
         cache: &mut Option<u32>,
     ) -> [f64; LANES] {
+        let RowAt { sm, rec, plan, .. } = *row;
         let mut own = [0.0; LANES];
         for (l, v) in own.iter_mut().enumerate().take(plan.tile.ncol as usize) {
             // (A traced view holds the targets' weighted sum, whose rounding may leave it a

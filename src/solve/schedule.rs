@@ -94,38 +94,57 @@ impl Channels {
     }
 }
 
-/// A run of receivers' radiosity channels and last-shot deltas, for step 2 of a shot.
-pub(super) struct BandSlices<'a> {
+/// A run of the three channels of `Channels`, borrowed to write.
+pub(super) struct ChannelsMut<'a> {
     pub(super) r: &'a mut [f64],
     pub(super) g: &'a mut [f64],
     pub(super) b: &'a mut [f64],
-    pub(super) dr: &'a mut [f64],
-    pub(super) dg: &'a mut [f64],
-    pub(super) db: &'a mut [f64],
 }
 
-impl<'a> BandSlices<'a> {
+impl<'a> ChannelsMut<'a> {
+    pub(super) fn of(c: &'a mut Channels) -> ChannelsMut<'a> {
+        ChannelsMut { r: &mut c.r, g: &mut c.g, b: &mut c.b }
+    }
+
     pub(super) fn len(&self) -> usize {
         self.r.len()
     }
 
-    pub(super) fn reborrow(&mut self) -> BandSlices<'_> {
-        BandSlices { r: self.r, g: self.g, b: self.b, dr: self.dr, dg: self.dg, db: self.db }
+    pub(super) fn reborrow(&mut self) -> ChannelsMut<'_> {
+        ChannelsMut { r: self.r, g: self.g, b: self.b }
     }
 
-    pub(super) fn split_at(self, k: usize) -> (BandSlices<'a>, BandSlices<'a>) {
+    /// The first `k` of each channel, and the rest.
+    pub(super) fn split_at(self, k: usize) -> (ChannelsMut<'a>, ChannelsMut<'a>) {
         let (r1, r2) = self.r.split_at_mut(k);
         let (g1, g2) = self.g.split_at_mut(k);
         let (b1, b2) = self.b.split_at_mut(k);
-        let (dr1, dr2) = self.dr.split_at_mut(k);
-        let (dg1, dg2) = self.dg.split_at_mut(k);
-        let (db1, db2) = self.db.split_at_mut(k);
-        (
-            BandSlices { r: r1, g: g1, b: b1, dr: dr1, dg: dg1, db: db1 },
-            BandSlices { r: r2, g: g2, b: b2, dr: dr2, dg: dg2, db: db2 },
-        )
+        (ChannelsMut { r: r1, g: g1, b: b1 }, ChannelsMut { r: r2, g: g2, b: b2 })
     }
 }
+
+/// A run of receivers' radiosity and last-shot increments, for step 2 of a shot.
+pub(super) struct BandSlices<'a> {
+    pub(super) radiosity: ChannelsMut<'a>,
+    pub(super) delta: ChannelsMut<'a>,
+}
+
+impl<'a> BandSlices<'a> {
+    pub(super) fn len(&self) -> usize {
+        self.radiosity.len()
+    }
+
+    pub(super) fn reborrow(&mut self) -> BandSlices<'_> {
+        BandSlices { radiosity: self.radiosity.reborrow(), delta: self.delta.reborrow() }
+    }
+
+    pub(super) fn split_at(self, k: usize) -> (BandSlices<'a>, BandSlices<'a>) {
+        let (r1, r2) = self.radiosity.split_at(k);
+        let (d1, d2) = self.delta.split_at(k);
+        (BandSlices { radiosity: r1, delta: d1 }, BandSlices { radiosity: r2, delta: d2 })
+    }
+}
+
 /// One way a shot's light is received: onto the mesh's receivers, or (coarse shots)
 /// onto the patches' quarters.
 pub(super) struct Pass<'a> {
@@ -223,7 +242,7 @@ pub(super) struct PassSlices<'a> {
 impl<'a> PassSlices<'a> {
     /// Every receiver of a pass: radiosity `c`, this shot's increments `d`.
     pub(super) fn of(c: &'a mut Channels, d: &'a mut Channels) -> PassSlices<'a> {
-        let out = BandSlices { r: &mut c.r, g: &mut c.g, b: &mut c.b, dr: &mut d.r, dg: &mut d.g, db: &mut d.b };
+        let out = BandSlices { radiosity: ChannelsMut::of(c), delta: ChannelsMut::of(d) };
         PassSlices { out, base: 0 }
     }
 
@@ -238,7 +257,8 @@ impl<'a> PassSlices<'a> {
     }
 
     pub(super) fn increments(&self) -> Increments<'_> {
-        Increments { r: self.out.dr, g: self.out.dg, b: self.out.db, base: self.base }
+        let delta = &self.out.delta;
+        Increments { r: delta.r, g: delta.g, b: delta.b, base: self.base }
     }
 }
 

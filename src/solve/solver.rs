@@ -17,7 +17,7 @@ use super::control::{stop_before_shot, Cancel, Observer, Progress, Solution, Sol
 use super::gather::{GatherContext, GatherSlices};
 use super::isa::Kernel;
 use super::receiving::{Receiving, ReceivingContext};
-use super::schedule::{bands_over, run_surfaces, Band, Channels, Pass, PassSlices, Shot, ShotSlices};
+use super::schedule::{bands_over, run_surfaces, Band, Channels, ChannelsMut, Pass, PassSlices, Shot, ShotSlices};
 use super::shooter::Shooter;
 use super::surfaces::{scene_scale, starting_light, surface_infos, StartingLight, SurfaceInfo};
 use super::tuning::{COARSE_SHOT_NEAR, NEAR, PATCH_CHUNK};
@@ -288,7 +288,6 @@ impl<'m> Solver<'m> {
                 bands: &self.coarse_bands,
             }),
         };
-        let u = &mut self.element_unshot;
         let out = ShotSlices {
             fine: PassSlices::of(&mut self.receiver_radiosity, &mut self.delta),
             coarse: coarse.then(|| PassSlices::of(&mut self.pending, &mut self.coarse_delta)),
@@ -296,9 +295,7 @@ impl<'m> Solver<'m> {
                 radiosity: &mut self.radiosity,
                 unshot: &mut self.unshot,
                 power: &mut self.patch_power,
-                ur: &mut u.r,
-                ug: &mut u.g,
-                ub: &mut u.b,
+                elements: ChannelsMut::of(&mut self.element_unshot),
             },
         };
         run_surfaces(&shot, &mut self.receiving, 0, out);

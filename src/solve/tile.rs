@@ -27,20 +27,22 @@ pub(super) enum View {
 
 /// Which of a surface's shadows a tile tests.
 #[derive(Clone, Copy)]
-pub(super) enum Vec16<'a> {
-    Some(&'a [u16]),
+pub(super) enum TileShadows<'a> {
+    /// These (indices into the surface's list): the ones that meet the tile.
+    Listed(&'a [u16]),
+    /// All of them (more met it than a tile lists).
     All,
 }
 
-impl Vec16<'_> {
+impl TileShadows<'_> {
     /// Whether a shadow for `target` among these (of `shadows`) holds (s, t): the ray from
     /// there to that target is blocked.
     #[inline(always)]
     pub(super) fn blocks(self, shadows: &[Shadow], s: f64, t: f64, target: u8) -> bool {
         let hit = |sh: &Shadow| sh.target == target && sh.contains(s, t);
         match self {
-            Vec16::Some(ix) => ix.iter().any(|&k| hit(&shadows[usize::from(k)])),
-            Vec16::All => shadows.iter().any(hit),
+            TileShadows::Listed(ix) => ix.iter().any(|&k| hit(&shadows[usize::from(k)])),
+            TileShadows::All => shadows.iter().any(hit),
         }
     }
 }
@@ -75,7 +77,7 @@ impl ShotContext<'_> {
         buffer: &'b mut [u16; MAX_TILE_SHADOWS],
         vis: &mut [[[f64; LANES]; 4]; LANES],
         cache: &mut Option<u32>,
-    ) -> (View, Vec16<'b>) {
+    ) -> (View, TileShadows<'b>) {
         let (shadows, candidates) = (&rec.shadows[..], &rec.candidates[..]);
         let view = if self.rays == 0 || candidates.is_empty() {
             View::Clear
@@ -86,8 +88,8 @@ impl ShotContext<'_> {
         };
         let buffer = &*buffer;
         let list = match view {
-            View::Partial(k) if k <= MAX_TILE_SHADOWS => Vec16::Some(&buffer[..k]),
-            _ => Vec16::All,
+            View::Partial(k) if k <= MAX_TILE_SHADOWS => TileShadows::Listed(&buffer[..k]),
+            _ => TileShadows::All,
         };
         match view {
             View::Clear => {}
@@ -111,7 +113,7 @@ impl ShotContext<'_> {
         sm: &SurfaceMesh,
         rec: &Receiving,
         view: &View,
-        list: Vec16,
+        list: TileShadows,
         piece: &contact::Piece,
         cache: &mut Option<u32>,
     ) -> [f64; 4] {
@@ -215,7 +217,7 @@ impl ShotContext<'_> {
         sm: &SurfaceMesh,
         tile: &Tile,
         shadows: &[Shadow],
-        list: Vec16,
+        list: TileShadows,
         vis: &mut [[[f64; LANES]; 4]; LANES],
     ) {
         let blocked = |s: f64, t: f64, target: u8| list.blocks(shadows, s, t, target);
@@ -232,14 +234,14 @@ impl ShotContext<'_> {
             for (r, vr) in vis.iter_mut().enumerate().take(nr) {
                 let t = sm.ray_t(tile.row0 + r as u32);
                 match list {
-                    Vec16::Some(ix) => {
+                    TileShadows::Listed(ix) => {
                         for &i in ix {
                             let sh = &shadows[i as usize];
                             let k = usize::from(sh.target);
                             sh.block_row(&ss[k], t + offsets[k].1, &mut vr[k]);
                         }
                     }
-                    Vec16::All => {
+                    TileShadows::All => {
                         for sh in shadows {
                             let k = usize::from(sh.target);
                             sh.block_row(&ss[k], t + offsets[k].1, &mut vr[k]);

@@ -1,9 +1,9 @@
 //! Visibility between receivers and a shooter, by shadow rays, and how the solver
 //! answers them without tracing most of them. Kept apart from the form factors
-//! (`formfactor`, `kernel`), as the seed did, so either can be replaced on its own.
+//! (`formfactor`, `kernel`), so either can be replaced on its own.
 //!
 //! The rays (`shadows K`): a receiver at a patch centre casts K rays from its centre
-//! (K = 1) or its corners (K = 2..4) to the shooter's centre, as the seed did; a receiver
+//! (K = 1) or its corners (K = 2..4) to the shooter's centre; a receiver
 //! at an element vertex casts K rays from the vertex to K points on the shooter
 //! ([`weighted_samples`]), as in Wallace, Elmquist and Haines (1989). The visibility is
 //! the (weighted) fraction of rays no other surface blocks. A ray is blocked by a

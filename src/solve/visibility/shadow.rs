@@ -153,7 +153,7 @@ impl Shadow {
     #[inline(always)]
     pub fn block_row(&self, s: &[f64; 8], t: f64, clear: &mut [f64; 8]) {
         // Per lane 1 once outside some edge (NaN counts as outside, as in `contains`), else
-        // 0, as f64 lanes (selects and a multiply, which vectorise; bools did not).
+        // 0, as f64 lanes (selects and a multiply, which vectorise where bools do not).
         let mut outside = [0.0f64; 8];
         for k in 0..self.count as usize {
             let (a, c) = (self.a[k], self.b[k] * t + self.c[k]);

@@ -24,10 +24,10 @@ pub fn target_in_front(plane: &Parallelogram, c: &[DVec3; 4], target: DVec3) -> 
 /// Ray targets and weights on a shooting patch of uniform light (corners `c`) for
 /// receivers on `plane`, which it lies partly behind: for each of the `k` [`strata`],
 /// the centroid of its part in front of the plane, weighted by that part's share of the
-/// area in front. (The n-rooks points, each moved in front alone, put the targets of
-/// strata mostly behind the plane on one point, at equal weights: a face lit by the
-/// sliver of a lamp in front of its plane saw it through the wrong rays, 5.6% too
-/// bright in direct light.) `None` if no part is in front.
+/// area in front. (Moving each n-rooks point in front alone would put the targets of
+/// strata mostly behind the plane on one point, at equal weights, and a face lit by the
+/// sliver of a lamp in front of its plane would see it through the wrong rays.) `None`
+/// if no part is in front.
 pub fn strata_in_front(plane: &Parallelogram, c: &[DVec3; 4], k: u8) -> Option<([DVec3; 4], [f64; 4])> {
     let k = usize::from(k.clamp(1, 4));
     let (o, es, et) = (c[0], c[1] - c[0], c[3] - c[0]);
@@ -253,8 +253,8 @@ mod tests {
         // The square of the test above: strata 2 x 2 over (s along y, t along z). Its part
         // in front (z 0 to 0.25) lies in the strata of t > 0.5 only, a 0.5 x 0.25 strip in
         // each, centred at z = 0.125 and y = 0.25 or 0.75; the strata behind count for
-        // nothing. (Moving each n-rooks point in front alone put three of the four rays on
-        // the strip's centre, at equal weights.)
+        // nothing. (Moving each n-rooks point in front alone would put three of the four
+        // rays on the strip's centre, at equal weights.)
         let c = square_across_the_plane();
         let (targets, weights) = strata_in_front(&plane, &c, 4).expect("a part in front");
         assert_eq!(weights, [0.0, 0.0, 0.5, 0.5]);

@@ -69,8 +69,8 @@ pub fn unblocked_weight(
     clear
 }
 
-/// The fraction of rays from `origins` to `target` that no candidate blocks (the seed's
-/// form: every ray to the shooter's centre). Traces the rays.
+/// The fraction of rays from `origins` to `target` that no candidate blocks (every ray to
+/// one point, such as the shooter's centre). Traces the rays.
 pub fn unblocked_fraction(
     mesh: &Mesh,
     candidates: &[u32],
