@@ -6,6 +6,7 @@
 //! reach the block's face beside it only from the part in front of the face's plane, and
 //! the face would get half the light of the floor next to it.
 
+use super::tuning::MIN_PIECE_SHARE;
 use crate::geom::Bvh;
 
 /// A convex polygon in a surface's (s, t) coordinates, counter-clockwise.
@@ -197,8 +198,8 @@ fn merge_along(a: &Poly, b: &Poly, (p, q): ((f64, f64), (f64, f64)), size: f64) 
     (out.len >= 3).then_some(out)
 }
 
-/// The most pieces [`free_pieces`] returns.
-pub const FREE_PIECES: usize = 3;
+/// The most pieces [`free_pieces`] returns (`tuning::FREE_PIECES`).
+pub const FREE_PIECES: usize = super::tuning::FREE_PIECES;
 
 /// A convex piece of a free part.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -214,8 +215,8 @@ pub struct Piece {
 }
 
 /// What `covers` leave free of the (s, t) rectangle `[s0, s1] x [t0, t1]`, as up to
-/// [`FREE_PIECES`] convex pieces (the shares sum to 1; pieces under a twentieth of it are
-/// left out), each with a ray origin inside it per `samples` offset (in its bounding
+/// [`FREE_PIECES`] convex pieces (the shares sum to 1; pieces under `MIN_PIECE_SHARE` of
+/// it are left out), each with a ray origin inside it per `samples` offset (in its bounding
 /// box's sizes from the box's centre, each within +-1/2; at most four). Around a cover's
 /// corner the free part is an L, which no one point stands for: the arm beside one face
 /// sees that face at point-blank range, the other does not, and one arm may lie in a
@@ -266,7 +267,7 @@ pub fn free_pieces(
         return (out, 0);
     }
     let mut n = 0;
-    for &(size, k) in sized.iter().take(FREE_PIECES).filter(|p| p.0 >= 0.05 * free) {
+    for &(size, k) in sized.iter().take(FREE_PIECES).filter(|p| p.0 >= MIN_PIECE_SHARE * free) {
         let poly = pieces[k].as_slice();
         let centroid = centroid(poly);
         let mut origins = [centroid; 4];

@@ -19,6 +19,10 @@ pub(super) const COARSE_SHOT_NEAR: f64 = 1.0;
 pub(super) const SCATTERED: f64 = 0.1;
 /// ... and counts as this many times its size for `NEAR`, so nearer rows see its children: `cargo bench --bench gems -- layouts`.
 pub(super) const SCATTERED_SIZE: f64 = 2.0;
+/// Most convex pieces of its free part an element a cover's edge crosses takes its light on: `cargo bench --bench gems -- layouts`.
+pub(super) const FREE_PIECES: usize = 3;
+/// ... leaving out pieces under this share of the free part: `cargo bench --bench gems -- layouts`.
+pub(super) const MIN_PIECE_SHARE: f64 = 0.05;
 /// Tiles at least this many diagonals from a block interpolate its form factors from eight exact ones: `cargo bench --bench gems -- layouts`.
 pub(super) const FAR_TILE: f64 = 1.1;
 /// Most blocks a tile sorts into interpolated and refined ones; with more its rows refine from the whole patch: `cargo bench --bench gems -- elements`.
