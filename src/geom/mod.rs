@@ -226,6 +226,17 @@ mod tests {
     }
 
     #[test]
+    fn distance_between_boxes_is_that_of_their_nearest_points() {
+        let b = unit_box();
+        assert_eq!(b.distance(&Aabb::new(DVec3::new(0.5, 0.5, 0.5), DVec3::splat(2.0))), 0.0);
+        assert_eq!(b.distance(&Aabb::new(DVec3::new(1.0, 0.0, 0.0), DVec3::splat(2.0))), 0.0);
+        assert_eq!(b.distance(&Aabb::new(DVec3::new(4.0, 0.0, 0.0), DVec3::splat(5.0))), 3.0);
+        let corner = Aabb::new(DVec3::new(4.0, 5.0, 1.0), DVec3::splat(6.0));
+        assert_eq!(b.distance(&corner), 5.0);
+        assert_eq!(corner.distance(&b), 5.0);
+    }
+
+    #[test]
     fn ray_at() {
         let r = Ray::new(DVec3::new(1.0, 2.0, 3.0), DVec3::new(0.0, 2.0, 0.0));
         assert_eq!(r.at(1.5), DVec3::new(1.0, 5.0, 3.0));

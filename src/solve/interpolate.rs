@@ -112,6 +112,21 @@ pub(super) fn tile_xi(tile: &Tile, ss: &[f64; LANES]) -> [f64; LANES] {
     xi
 }
 
+/// The (s, t) span `[s0, s1, t0, t1]` of a tile's receivers (`ss`: each lane's s).
+#[inline(always)]
+fn receiver_span(sm: &SurfaceMesh, tile: &Tile, ss: &[f64; LANES]) -> [f64; 4] {
+    let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
+    let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
+    [s0, s1, t0, t1]
+}
+
+/// The corners of a tile's receivers' span, counter-clockwise from its first.
+#[inline(always)]
+fn receiver_corners(sm: &SurfaceMesh, tile: &Tile, ss: &[f64; LANES]) -> [DVec3; 4] {
+    let [s0, s1, t0, t1] = receiver_span(sm, tile, ss);
+    [sm.shape.point(s0, t0), sm.shape.point(s1, t0), sm.shape.point(s1, t1), sm.shape.point(s0, t1)]
+}
+
 impl ShotContext<'_> {
     /// Whether a tile is far enough from the shooter, for its size, to interpolate its
     /// form factors (and sees the shooter as one polygon): at least `FAR_TILE` times its
@@ -121,9 +136,7 @@ impl ShotContext<'_> {
         if tile.ncol < 3 || tile.nrow < 3 {
             return false;
         }
-        let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
-        let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
-        let corners = [sm.shape.point(s0, t0), sm.shape.point(s1, t0), sm.shape.point(s1, t1), sm.shape.point(s0, t1)];
+        let corners = receiver_corners(sm, tile, ss);
         let distance = Aabb::from_points(&corners).distance(&self.shooter.bounds);
         let diagonal = (corners[2] - corners[0]).length().max((corners[3] - corners[1]).length());
         distance >= FAR_TILE * diagonal && self.shooter.level_for(distance, levels) == 0
@@ -150,9 +163,7 @@ impl ShotContext<'_> {
             return None;
         }
         let shooter = self.shooter;
-        let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
-        let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
-        let corners = [sm.shape.point(s0, t0), sm.shape.point(s1, t0), sm.shape.point(s1, t1), sm.shape.point(s0, t1)];
+        let corners = receiver_corners(sm, tile, ss);
         let tile_box = Aabb::from_points(&corners);
         let diagonal = (corners[2] - corners[0]).length().max((corners[3] - corners[1]).length());
         let root = &shooter.blocks[0];
@@ -214,8 +225,7 @@ impl ShotContext<'_> {
         poly: &Polygon,
         point: &PointShooter,
     ) -> Option<[f64; LANES]> {
-        let (s0, s1) = (ss[0], ss[tile.ncol as usize - 1]);
-        let (t0, t1) = (sm.receiver_t(tile.row0), sm.receiver_t(tile.row0 + tile.nrow - 1));
+        let [s0, s1, t0, t1] = receiver_span(sm, tile, ss);
         let mut x = [0.0; LANES];
         let mut y = [0.0; LANES];
         for (k, (a, b)) in SERENDIPITY.iter().enumerate() {
