@@ -12,10 +12,10 @@
 //! Numbers are `f64`: the closed-form tests ask for 1e-6 relative accuracy of single form
 //! factors, which `f32`'s 6e-8 rounding, amplified by the formula's cancellation, does
 //! not give. The speed comes from the width instead: 8 receivers at once with AVX-512,
-//! 4 with AVX2, chosen at run time ([`Kernel::detect`]); the variants agree to a few ulps
-//! (AVX-512 refines approximate square roots and reciprocals, and evaluates the arctangent
-//! by Horner's rule, the others by Estrin's), and each machine uses one variant for all
-//! threads, so results never depend on the number of threads.
+//! 4 with AVX2, chosen at run time ([`Kernel::detect`], dispatched by `isa`); the variants
+//! agree to a few ulps (AVX-512 refines approximate square roots and reciprocals, and
+//! evaluates the arctangent by Horner's rule, the others by Estrin's), and each machine
+//! uses one variant for all threads, so results never depend on the number of threads.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -145,7 +145,7 @@ impl Polygon {
 }
 
 /// Fused or separate multiply-add: the same kernel source is compiled with hardware FMA
-/// (inside `target_feature` functions) or without.
+/// (for AVX2, under `isa::dispatch`) or without (portable).
 trait Arith {
     fn fma(a: f64, b: f64, c: f64) -> f64;
 }
@@ -282,7 +282,8 @@ impl Kernel {
 /// AVX-512, written out: the square root and the division of each edge (the divider is
 /// this loop's bottleneck) become approximate reciprocals refined by two Newton steps
 /// (14 bits to 28 to 56: full precision, within an ulp or two), which run on the FMA
-/// units.
+/// units. Its own `target_feature` lets it call the intrinsics; `Kernel::row` reaches it
+/// through `isa::dispatch` like the other variants.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 fn row_avx512(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [f64; LANES]) {
