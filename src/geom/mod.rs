@@ -113,6 +113,12 @@ impl Aabb {
         }
     }
 
+    /// The distance between the two boxes' nearest points (0 if they meet).
+    pub fn distance(&self, other: &Aabb) -> f64 {
+        let gap = (self.min - other.max).max(other.min - self.max).max(DVec3::ZERO);
+        gap.length()
+    }
+
     /// Surface area, the SAH's proxy for the chance that a ray hits the box.
     pub fn surface_area(&self) -> f64 {
         let e = self.extent();
@@ -217,6 +223,17 @@ mod tests {
         let down = Ray::new(DVec3::new(0.2, 0.3, 1.0), DVec3::new(0.1, 0.1, -1.0));
         let (enter, exit) = flat.ray_interval(&down, down.dir.recip(), 0.0, 10.0).unwrap();
         assert!((enter - 1.0).abs() < 1e-14 && (exit - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn distance_between_boxes_is_that_of_their_nearest_points() {
+        let b = unit_box();
+        assert_eq!(b.distance(&Aabb::new(DVec3::new(0.5, 0.5, 0.5), DVec3::splat(2.0))), 0.0);
+        assert_eq!(b.distance(&Aabb::new(DVec3::new(1.0, 0.0, 0.0), DVec3::splat(2.0))), 0.0);
+        assert_eq!(b.distance(&Aabb::new(DVec3::new(4.0, 0.0, 0.0), DVec3::splat(5.0))), 3.0);
+        let corner = Aabb::new(DVec3::new(4.0, 5.0, 1.0), DVec3::splat(6.0));
+        assert_eq!(b.distance(&corner), 5.0);
+        assert_eq!(corner.distance(&b), 5.0);
     }
 
     #[test]

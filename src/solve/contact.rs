@@ -2,13 +2,11 @@
 //! surface they cover gets no light and sends none. So a shooting block of elements that
 //! a cover's edge crosses sends its light from its uncovered part, and an element a
 //! cover's edge crosses receives on its free share only, as its rays from there see.
-//!
-//! Without this, a floor element across a block's footprint shot its light (the light
-//! its receiver got, spread over the element) from the whole element, half of it under
-//! the block, and the block's face beside it, which sees only the part in front of its
-//! plane, got half the light of the floor next to it: a block face on a floor of
-//! elements its size was 4% dark when the element centres fell under the block.
+//! Shot from the whole element, half of it under the block, a floor element's light would
+//! reach the block's face beside it only from the part in front of the face's plane, and
+//! the face would get half the light of the floor next to it.
 
+use super::tuning::MIN_PIECE_SHARE;
 use crate::geom::Bvh;
 
 /// A convex polygon in a surface's (s, t) coordinates, counter-clockwise.
@@ -94,8 +92,8 @@ pub fn uncovered(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncove
 }
 
 /// As [`uncovered`], but where one cover alone meets the rectangle and leaves it a free
-/// part no convex cut holds (an L around the cover's corner: the cut kept one arm and
-/// sent the other's light from it, beside the face the arm runs along), the part is the
+/// part no convex cut holds (an L around the cover's corner: the cut keeps one arm and
+/// sends the other's light from it, beside the face the arm runs along), the part is the
 /// whole free part, as one polygon of up to [`PART_VERTICES`] vertices (not convex:
 /// point-to-polygon form factors do not need it), with `ratio` its share.
 pub fn uncovered_exact(s0: f64, s1: f64, t0: f64, t1: f64, covers: &[Quad2]) -> Uncovered {
@@ -200,8 +198,8 @@ fn merge_along(a: &Poly, b: &Poly, (p, q): ((f64, f64), (f64, f64)), size: f64) 
     (out.len >= 3).then_some(out)
 }
 
-/// The most pieces [`free_pieces`] returns.
-pub const FREE_PIECES: usize = 3;
+/// The most pieces [`free_pieces`] returns (`tuning::FREE_PIECES`).
+pub const FREE_PIECES: usize = super::tuning::FREE_PIECES;
 
 /// A convex piece of a free part.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -217,8 +215,8 @@ pub struct Piece {
 }
 
 /// What `covers` leave free of the (s, t) rectangle `[s0, s1] x [t0, t1]`, as up to
-/// [`FREE_PIECES`] convex pieces (the shares sum to 1; pieces under a twentieth of it are
-/// left out), each with a ray origin inside it per `samples` offset (in its bounding
+/// [`FREE_PIECES`] convex pieces (the shares sum to 1; pieces under `MIN_PIECE_SHARE` of
+/// it are left out), each with a ray origin inside it per `samples` offset (in its bounding
 /// box's sizes from the box's centre, each within +-1/2; at most four). Around a cover's
 /// corner the free part is an L, which no one point stands for: the arm beside one face
 /// sees that face at point-blank range, the other does not, and one arm may lie in a
@@ -269,7 +267,7 @@ pub fn free_pieces(
         return (out, 0);
     }
     let mut n = 0;
-    for &(size, k) in sized.iter().take(FREE_PIECES).filter(|p| p.0 >= 0.05 * free) {
+    for &(size, k) in sized.iter().take(FREE_PIECES).filter(|p| p.0 >= MIN_PIECE_SHARE * free) {
         let poly = pieces[k].as_slice();
         let centroid = centroid(poly);
         let mut origins = [centroid; 4];
@@ -496,7 +494,7 @@ mod tests {
     #[test]
     fn a_rectangle_a_covers_corner_takes_a_corner_of_sends_its_light_from_the_whole_l() {
         // The unit square less its upper right quarter: the L of six vertices, area 3/4
-        // (the convex cut kept half of the square).
+        // (the convex cut keeps half of the square).
         let corner = counter_clockwise([(0.5, 0.5), (2.0, 0.5), (2.0, 2.0), (0.5, 2.0)]);
         match uncovered_exact(0.0, 1.0, 0.0, 1.0, &[corner]) {
             Uncovered::Part { vertices, count, ratio, free } => {

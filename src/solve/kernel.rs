@@ -12,14 +12,16 @@
 //! Numbers are `f64`: the closed-form tests ask for 1e-6 relative accuracy of single form
 //! factors, which `f32`'s 6e-8 rounding, amplified by the formula's cancellation, does
 //! not give. The speed comes from the width instead: 8 receivers at once with AVX-512,
-//! 4 with AVX2, chosen at run time ([`Kernel::detect`]); the variants agree to a few ulps
-//! (AVX-512 refines approximate square roots and reciprocals, and evaluates the arctangent
-//! by Horner's rule, the others by Estrin's), and each machine uses one variant for all
-//! threads, so results never depend on the number of threads.
+//! 4 with AVX2, chosen at run time ([`Kernel::detect`], dispatched by `isa`); the variants
+//! agree to a few ulps (AVX-512 refines approximate square roots and reciprocals, and
+//! evaluates the arctangent by Horner's rule, the others by Estrin's), and each machine
+//! uses one variant for all threads, so results never depend on the number of threads.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use glam::DVec3;
+
+use super::isa;
 
 /// Receivers per call.
 pub const LANES: usize = 8;
@@ -143,7 +145,7 @@ impl Polygon {
 }
 
 /// Fused or separate multiply-add: the same kernel source is compiled with hardware FMA
-/// (inside `target_feature` functions) or without.
+/// (for AVX2, under `isa::dispatch`) or without (portable).
 trait Arith {
     fn fma(a: f64, b: f64, c: f64) -> f64;
 }
@@ -170,8 +172,8 @@ impl Arith for Separate {
 /// (relative, 5.6e-12). A form factor sums three to eight such angles, each times a
 /// cosine, over 2 pi: it is off by at most 1e-12. That is far below what any test or
 /// figure asks (1e-6 of a form factor), and costs 13 multiply-adds, not the 19 of
-/// SLEEF's 1-ulp `atan2k` (`cargo bench --bench solve -- kernel`, AVX2: 21 to 19 ns per
-/// receiver). Highest coefficient first.
+/// SLEEF's 1-ulp `atan2k` (`cargo bench --bench solve -- kernel` measures the kernel).
+/// Highest coefficient first.
 const ATAN_COEFFICIENTS: [f64; 13] = [
     -0.000_246_809_222_261_390_46,
     0.002_029_686_738_592_939_6,
@@ -232,10 +234,9 @@ fn row<A: Arith>(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [
             let r = c2.sqrt();
             // theta = atan2(r, d) in [0, pi], from atan on [0, 1].
             let ad = d.abs();
-            // (As max and min, not as selects on `r > ad`: LLVM carried those selects
-            // through the arithmetic below and computed the division and the arctangent
-            // for both cases; `cargo bench --bench solve -- kernel`, AVX2: 31 to 21 ns
-            // per receiver.)
+            // (As max and min, not as selects on `r > ad`: LLVM carries such selects
+            // through the arithmetic below and computes the division and the arctangent
+            // for both cases.)
             let big = r.max(ad);
             let small = r.min(ad);
             let inv = 1.0 / (big * r);
@@ -257,67 +258,32 @@ fn row<A: Arith>(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [
     }
 }
 
-/// Which compiled variant of the kernel this machine runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kernel {
-    /// Portable: no FMA, whatever vector width the build targets.
-    Portable,
-    #[cfg(target_arch = "x86_64")]
-    Avx2,
-    #[cfg(target_arch = "x86_64")]
-    Avx512,
-}
+pub use super::isa::Kernel;
 
 impl Kernel {
-    /// The widest variant this CPU supports, or a narrower one named by the environment
-    /// variable `GNRAD_KERNEL` (`portable`, `avx2`), to measure or check the others on
-    /// one machine (like `RAYON_NUM_THREADS`, read by the process, not the scene).
-    pub fn detect() -> Kernel {
-        let wanted = std::env::var("GNRAD_KERNEL").unwrap_or_default();
-        if wanted == "portable" {
-            return Kernel::Portable;
-        }
-        #[cfg(target_arch = "x86_64")]
-        if wanted == "avx2" && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            return Kernel::Avx2;
-        }
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("fma") {
-                return Kernel::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                return Kernel::Avx2;
-            }
-        }
-        Kernel::Portable
-    }
-
     /// Form factors from `LANES` receivers at local `(x, y)` to `poly` into `out`.
     #[inline]
     pub fn row(self, poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [f64; LANES]) {
-        match self {
-            Kernel::Portable => row::<Separate>(poly, x, y, out),
-            // SAFETY: `detect` chose these variants only where the CPU has the features.
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => unsafe { row_avx2(poly, x, y, out) },
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => unsafe { row_avx512(poly, x, y, out) },
-        }
+        isa::dispatch(
+            self,
+            #[inline(always)]
+            |isa| match isa {
+                Kernel::Portable => row::<Separate>(poly, x, y, out),
+                #[cfg(target_arch = "x86_64")]
+                Kernel::Avx2 => row::<Fused>(poly, x, y, out),
+                // SAFETY: `dispatch` passes `Avx512` only where the CPU has its features.
+                #[cfg(target_arch = "x86_64")]
+                Kernel::Avx512 => unsafe { row_avx512(poly, x, y, out) },
+            },
+        )
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn row_avx2(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [f64; LANES]) {
-    row::<Fused>(poly, x, y, out);
 }
 
 /// AVX-512, written out: the square root and the division of each edge (the divider is
 /// this loop's bottleneck) become approximate reciprocals refined by two Newton steps
 /// (14 bits to 28 to 56: full precision, within an ulp or two), which run on the FMA
-/// units.
+/// units. Its own `target_feature` lets it call the intrinsics; `Kernel::row` reaches it
+/// through `isa::dispatch` like the other variants.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 fn row_avx512(poly: &Polygon, x: &[f64; LANES], y: &[f64; LANES], out: &mut [f64; LANES]) {
