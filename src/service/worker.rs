@@ -29,8 +29,8 @@ pub fn spawn(count: usize, jobs: Arc<Jobs>) -> Vec<JoinHandle<()>> {
                 .spawn(move || {
                     // The worker's own solve threads: a solve run inside its pool hands
                     // work between threads it already runs on (from outside, each
-                    // parallel step of a shot is a cold hand-off: 5-10% slower), and
-                    // no other job's work can stall it.
+                    // parallel step of a shot would be a cold hand-off), and no other
+                    // job's work can stall it.
                     let pool = rayon::ThreadPoolBuilder::new()
                         .thread_name(move |t| format!("gnrad-worker-{k}-solve-{t}"))
                         .build()
