@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Installs what the tests beyond `cargo test` need, each only if missing, with the
-# versions pinned here: `test-tools.sh [postgres] [curl] [schemathesis] [chromium] [playwright]`
-# (no argument: all of them). Debian's packages need root; the rest install as the user.
+# Installs what the tests beyond `cargo test` need, with the versions pinned here: the
+# programs only if missing, playwright-core always (`npm ci` from its lock file).
+# `test-tools.sh [postgres] [curl] [schemathesis] [chromium] [playwright]`, no argument
+# for all of them. Debian's packages need root; the rest install as the user.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ $# -gt 0 ] || set -- postgres curl schemathesis chromium playwright
@@ -25,7 +26,8 @@ if [ ${#debian[@]} -gt 0 ]; then
     # One apt run at a time: the scripts may be called side by side.
     exec 9>/tmp/gnrad-test-tools.lock
     flock 9
-    apt-get update -qq && apt-get install -y -qq "${debian[@]}"
+    apt-get update -qq
+    apt-get install -y -qq "${debian[@]}"
     flock -u 9
 fi
 for tool in "$@"; do
