@@ -88,11 +88,11 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     use tracing_subscriber::util::SubscriberInitExt as _;
     // RUST_LOG as `LEVEL` or `TARGET=LEVEL` directives, comma-separated.
     let filter = match std::env::var("RUST_LOG") {
-        Ok(directives) => directives.parse().unwrap_or_else(|e| {
+        Ok(directives) if !directives.trim().is_empty() => directives.parse().unwrap_or_else(|e| {
             eprintln!("gnrad: RUST_LOG={directives:?} is not a log filter ({e}); logging at info");
             default_log_filter()
         }),
-        Err(_) => default_log_filter(),
+        _ => default_log_filter(),
     };
     let format = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
