@@ -89,7 +89,12 @@ fn group_heads(text: &str) -> Vec<String> {
 /// is taken to climb one level more than it does: it may be reported, never missed).
 fn reached(source: &str, path: &[String]) -> Vec<(usize, String)> {
     let mut out = Vec::new();
-    for (number, line) in source.lines().enumerate() {
+    let mut line_start = 0;
+    for (number, raw) in source.split_inclusive('\n').enumerate() {
+        let line = raw.trim_end_matches(['\n', '\r']);
+        // A `{...}` group may run on over the next lines: its heads are read from here on.
+        let from_line = &source[line_start..];
+        line_start += raw.len();
         let mut rest = line;
         let mut offset = 0;
         while let Some(found) = rest.find("crate::").into_iter().chain(rest.find("super::")).min() {
@@ -101,11 +106,8 @@ fn reached(source: &str, path: &[String]) -> Vec<(usize, String)> {
                 // Part of a longer word or path (`mycrate::`, `super::super::` counted once).
             } else if line[start..].starts_with("crate::") {
                 let tail = after_word(7);
-                let heads = if let Some(group) = tail.strip_prefix('{') {
-                    group_heads(group)
-                } else {
-                    vec![ident(tail).into()]
-                };
+                let heads =
+                    if tail.starts_with('{') { group_heads(&from_line[start + 8..]) } else { vec![ident(tail).into()] };
                 out.extend(heads.into_iter().map(|h| (number + 1, h)));
             } else {
                 let mut climbs = 0;
@@ -116,8 +118,8 @@ fn reached(source: &str, path: &[String]) -> Vec<(usize, String)> {
                 }
                 advance = found + 7 * climbs;
                 if climbs >= path.len() {
-                    let heads = if let Some(group) = tail.strip_prefix('{') {
-                        group_heads(group)
+                    let heads = if tail.starts_with('{') {
+                        group_heads(&from_line[line.len() - tail.len() + 1..])
                     } else {
                         vec![ident(tail).into()]
                     };
@@ -235,6 +237,9 @@ fn imports_up_or_across_the_layers_are_caught() {
     // Up: the store using the service, the renderer the solver (in a group).
     assert_eq!(check("store/sqlite.rs", "use crate::service::state::{transition, Event};\n").len(), 1);
     assert_eq!(check("render/frames.rs", "use crate::{mesh::Mesh, solve::{Cancel, Solver}};\n").len(), 1);
+    // A group rustfmt wraps over several lines.
+    assert_eq!(check("render/frames.rs", "use crate::{\n    mesh::Mesh,\n    solve::{Cancel, Solver},\n};\n").len(), 1);
+    assert_eq!(check("store/mod.rs", "use super::{\n    rows::Row,\n    service::Config,\n};\n").len(), 1);
     // Across: siblings in one layer.
     assert_eq!(check("solve/mod.rs", "fn f(r: &crate::render::Renderer) {}\n").len(), 1);
     // Through `super::` out of the module, and in a doc link.
