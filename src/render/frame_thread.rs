@@ -260,8 +260,9 @@ impl<F: FnMut(u64, Image)> FrameFeed<'_, F> {
 /// Runs `work` (which feeds the frames through the [`FrameFeed`] it is given) while a
 /// thread of its own renders `frames` and hands each, with its shot number, to `sink`,
 /// in shot order, as `backlog` says. Returns once `work` has returned and the frame
-/// thread has handled the frames still queued (at most [`FRAME_QUEUE`]), so every frame
-/// is in `sink` by then. Frames still queued once `cancelled` says so are dropped.
+/// thread has handled the frames still queued (at most [`FRAME_QUEUE`] with `Skip`,
+/// [`WAIT_QUEUE`] with `Wait`), so every frame is in `sink` by then. Frames still queued
+/// once `cancelled` says so are dropped.
 ///
 /// The frame thread gathers on itself, never through the rayon pool (a solve waiting on
 /// a full queue may hold the pool's threads). If it cannot be started, frames are

@@ -43,7 +43,7 @@ impl Progress {
     /// power the measure is ln(unshot) / ln(threshold), and 1 once the unshot fraction is
     /// at or below the threshold, where the solve stops (so at threshold 1 a solve is done
     /// before its first shot); by shots it is shots / max_shots. The further of the two,
-    /// so it never falls as the solve goes on.
+    /// so it never falls while the unshot fraction falls.
     pub fn fraction_done(&self, threshold: f64, max_shots: Option<u64>) -> f64 {
         let unshot = self.unshot_fraction;
         let by_power = if unshot <= threshold {
