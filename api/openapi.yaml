@@ -9,7 +9,15 @@ info:
     from its URL. Errors are application/problem+json with a stable `code`.
 
     When the server runs with a token, every /v1 request needs
-    `Authorization: Bearer TOKEN`.
+    `Authorization: Bearer TOKEN` (the scheme in any case).
+
+    Connections are bounded. A request's headers must arrive within the header timeout
+    (10 s by default) and its body within the body timeout (30 s; else 408 body_timeout),
+    and an idle keep-alive connection is closed after the idle timeout (60 s). At the
+    connection limit (1024), a new connection closes the connection that has waited
+    longest without a request; if every connection has a request in flight, the new one
+    gets 503 too_many_connections with `Connection: close` and `Retry-After`. Responses
+    that close the connection (408, 413, that 503) say `Connection: close`.
 servers:
   - url: /
 components:
@@ -22,7 +30,10 @@ components:
       name: id
       in: path
       required: true
-      description: The job's id (a random UUID).
+      description: |
+        The job's id (a random UUID) as the API writes it: lowercase and hyphenated.
+        Other spellings of the same UUID (upper case, braces, urn:uuid:, no hyphens)
+        are 404.
       schema:
         type: string
   responses:
@@ -52,9 +63,10 @@ components:
           type: string
           description: |
             Stable and machine-readable: script_invalid, scene_too_large, body_too_large,
-            unsupported_media_type, queue_full, job_not_found, not_found, job_not_finished,
-            job_finished, job_active, unauthorized, bad_request, shutting_down,
-            store_unavailable (503, with Retry-After), internal.
+            body_timeout (408), unsupported_media_type, queue_full, job_not_found, not_found,
+            job_not_finished, job_finished, job_active, unauthorized, bad_request,
+            shutting_down, store_unavailable (503, with Retry-After), too_many_connections
+            (503, with Retry-After, before any request is read), internal.
         errors:
           type: array
           description: For script_invalid and scene_too_large, every error in the script.
@@ -338,8 +350,32 @@ paths:
                 id: "$response.body#/id"
         "401":
           $ref: "#/components/responses/Problem"
+        "408":
+          description: The body did not arrive within the body timeout (body_timeout); the connection is closed.
+          headers:
+            Connection:
+              schema:
+                type: string
+                enum: [close]
+          content:
+            application/problem+json:
+              schema:
+                $ref: "#/components/schemas/Problem"
         "413":
-          $ref: "#/components/responses/Problem"
+          description: |
+            The body is over the limit (body_too_large). The rest of the body is read and
+            discarded first (up to 64 MiB in all, or four times the limit if more), so a
+            client that sends its whole body before reading gets this answer; then the
+            connection is closed.
+          headers:
+            Connection:
+              schema:
+                type: string
+                enum: [close]
+          content:
+            application/problem+json:
+              schema:
+                $ref: "#/components/schemas/Problem"
         "415":
           $ref: "#/components/responses/Problem"
         "422":

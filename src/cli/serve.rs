@@ -2,6 +2,7 @@
 
 use std::net::SocketAddr;
 use std::process::ExitCode;
+use std::time::Duration;
 
 use anyhow::Context as _;
 
@@ -52,6 +53,26 @@ pub struct ServeArgs {
     /// Runs a job gets (each lost node costs one) before it is failed.
     #[arg(long, default_value_t = 3, env = "GNRAD_MAX_ATTEMPTS")]
     pub max_attempts: u32,
+    /// Open connections at once; beyond, the longest-idle one is closed (503 if all are busy).
+    #[arg(long, default_value_t = Config::default().max_connections as u64, env = "GNRAD_MAX_CONNECTIONS",
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_connections: u64,
+    /// Seconds for a request's headers to arrive (from its first byte).
+    #[arg(long, value_name = "SECONDS", default_value_t = Config::default().header_timeout.as_secs(),
+          env = "GNRAD_HEADER_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_timeout: u64,
+    /// Seconds for a request's body to arrive (from its headers).
+    #[arg(long, value_name = "SECONDS", default_value_t = Config::default().body_timeout.as_secs(),
+          env = "GNRAD_BODY_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..))]
+    pub body_timeout: u64,
+    /// Seconds an idle keep-alive connection (or one that stops reading) is kept.
+    #[arg(long, value_name = "SECONDS", default_value_t = Config::default().idle_timeout.as_secs(),
+          env = "GNRAD_IDLE_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..))]
+    pub idle_timeout: u64,
+    /// Seconds shutdown waits for requests and solves before closing connections and returning.
+    #[arg(long, value_name = "SECONDS", default_value_t = Config::default().shutdown_timeout.as_secs(),
+          env = "GNRAD_SHUTDOWN_TIMEOUT")]
+    pub shutdown_timeout: u64,
 }
 
 impl ServeArgs {
@@ -76,8 +97,13 @@ impl ServeArgs {
             data_dir: self.data.clone(),
             database_url: self.database.clone().filter(|d| !d.is_empty()),
             node_id: self.node_id.clone().unwrap_or_else(|| service::default_node_id(self.addr.port())),
-            lease: std::time::Duration::from_secs(self.lease_seconds.max(1)),
+            lease: Duration::from_secs(self.lease_seconds.max(1)),
             max_attempts: self.max_attempts.max(1),
+            max_connections: usize::try_from(self.max_connections).unwrap_or(usize::MAX),
+            header_timeout: Duration::from_secs(self.header_timeout),
+            body_timeout: Duration::from_secs(self.body_timeout),
+            idle_timeout: Duration::from_secs(self.idle_timeout),
+            shutdown_timeout: Duration::from_secs(self.shutdown_timeout),
             ..defaults
         })
     }
@@ -100,12 +126,15 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     tracing_subscriber::registry().with(format).with(filter).init();
     let config = args.config()?;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    runtime.block_on(async {
+    let served = runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(args.addr)
             .await
             .with_context(|| format!("cannot listen on {}", args.addr))?;
         service::serve(listener, config, service::shutdown_signal()).await
-    })?;
+    });
+    // Work past the shutdown deadline (a solve, a blocked store call) is not waited for.
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    served?;
     Ok(ExitCode::SUCCESS)
 }
 

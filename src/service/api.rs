@@ -15,11 +15,12 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use uuid::Uuid;
 
+use super::body;
 use super::events;
 use super::jobs::Jobs;
 use super::problem::ApiError;
 use super::web;
-use super::wire::{JobJson, JobList};
+use super::wire::{parse_job_id, JobJson, JobList};
 use super::{metrics, Shared};
 use crate::export::{Output, OUTPUTS};
 use crate::scene::{Limits, Scene};
@@ -115,13 +116,20 @@ async fn require_token(State(shared): State<Arc<Shared>>, request: Request, next
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
+            .and_then(bearer_token)
             .unwrap_or("");
         if !constant_time_eq(given.as_bytes(), token.as_bytes()) {
             return ApiError::Unauthorized.into_response();
         }
     }
     next.run(request).await
+}
+
+/// The token of an `Authorization: Bearer TOKEN` value: the scheme in any case (RFC 9110
+/// makes it case-insensitive), followed by one or more spaces.
+fn bearer_token(value: &str) -> Option<&str> {
+    let (scheme, token) = value.split_once(' ')?;
+    scheme.eq_ignore_ascii_case("bearer").then(|| token.trim_start_matches(' '))
 }
 
 /// Compares without an early exit, so response time does not reveal how much matched.
@@ -153,7 +161,7 @@ async fn openapi(State(shared): State<Arc<Shared>>) -> impl IntoResponse {
 }
 
 fn parse_id(id: &str) -> Result<Uuid, ApiError> {
-    Uuid::parse_str(id).map_err(|_| ApiError::NotFound)
+    parse_job_id(id).ok_or(ApiError::NotFound)
 }
 
 async fn submit(State(shared): State<Arc<Shared>>, headers: HeaderMap, body: Body) -> Result<Response, ApiError> {
@@ -162,13 +170,7 @@ async fn submit(State(shared): State<Arc<Shared>>, headers: HeaderMap, body: Bod
     if !essence.eq_ignore_ascii_case("text/plain") {
         return Err(ApiError::UnsupportedMediaType);
     }
-    let max = shared.config.max_body;
-    let declared =
-        headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
-    if declared.is_some_and(|n| n > max as u64) {
-        return Err(ApiError::BodyTooLarge(max));
-    }
-    let bytes = axum::body::to_bytes(body, max).await.map_err(|_| ApiError::BodyTooLarge(max))?;
+    let bytes = body::read_to_limit(body, &headers, shared.config.max_body).await?;
     let limits = shared.config.limits.clone();
     // Parsing a large script takes a while: not on the async threads.
     let jobs = shared.jobs.clone();
@@ -356,6 +358,16 @@ pub const METHODS: [Method; 3] = [Method::GET, Method::POST, Method::DELETE];
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_bearer_scheme_is_read_in_any_case_with_any_spaces_after_it() {
+        assert_eq!(bearer_token("Bearer abc"), Some("abc"));
+        assert_eq!(bearer_token("bearer abc"), Some("abc"));
+        assert_eq!(bearer_token("BEARER   abc"), Some("abc"));
+        assert_eq!(bearer_token("Basic abc"), None);
+        assert_eq!(bearer_token("Bearerabc"), None);
+        assert_eq!(bearer_token("Bearer"), None);
+    }
 
     #[test]
     fn constant_time_eq_compares_whole_strings() {

@@ -41,7 +41,7 @@ pub async fn stream(
     State(shared): State<Arc<Shared>>,
     Path(id): Path<String>,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
-    let id = uuid::Uuid::parse_str(&id).map_err(|_| ApiError::NotFound)?;
+    let id = super::wire::parse_job_id(&id).ok_or(ApiError::NotFound)?;
     let jobs = shared.jobs.clone();
     let exists =
         tokio::task::spawn_blocking(move || jobs.get(id)).await.map_err(|e| ApiError::Internal(e.to_string()))??;

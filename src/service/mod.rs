@@ -3,11 +3,16 @@
 //! server on `127.0.0.1:0`.
 //!
 //! One shutdown signal reaches everything: the HTTP server stops accepting, event
-//! streams end, and running solves stop at their next shot.
+//! streams end, and running solves stop at their next shot. Shutdown has a deadline
+//! (`shutdown_timeout`): connections still open then are closed, and workers still
+//! solving are not waited for (their jobs are requeued; the store refuses what such a
+//! run writes later, as it no longer holds the job).
 
 pub mod api;
+pub mod body;
 pub mod events;
 pub mod jobs;
+pub mod listener;
 pub mod metrics;
 pub mod problem;
 pub mod web;
@@ -64,6 +69,16 @@ pub struct Config {
     pub lease: Duration,
     /// Runs a job gets before it is failed.
     pub max_attempts: u32,
+    /// Open TCP connections at once (see [`listener`] for what happens beyond).
+    pub max_connections: usize,
+    /// Time for a request's headers to arrive, from its first byte.
+    pub header_timeout: Duration,
+    /// Time for a request's body to arrive, from its headers.
+    pub body_timeout: Duration,
+    /// An idle keep-alive connection (or one whose client stops reading) is closed after this.
+    pub idle_timeout: Duration,
+    /// Graceful shutdown's deadline: then open connections are closed and solves not waited for.
+    pub shutdown_timeout: Duration,
 }
 
 impl Default for Config {
@@ -83,6 +98,11 @@ impl Default for Config {
             node_id: default_node_id(8080),
             lease: Duration::from_secs(10),
             max_attempts: 3,
+            max_connections: 1024,
+            header_timeout: Duration::from_secs(10),
+            body_timeout: Duration::from_secs(30),
+            idle_timeout: Duration::from_secs(60),
+            shutdown_timeout: Duration::from_secs(10),
         }
     }
 }
@@ -97,7 +117,8 @@ pub struct Shared {
 }
 
 /// Serves on `listener` until `shutdown` completes, then stops everything and returns
-/// once the workers have finished.
+/// once the connections have closed and the workers have finished, or at the shutdown
+/// deadline.
 pub async fn serve(
     listener: TcpListener,
     config: Config,
@@ -146,19 +167,50 @@ pub async fn serve(
 
     tracing::info!(addr = %listener.local_addr()?, workers = config.workers, node = %config.node_id, "gnrad serving");
     let stopping = shared.clone();
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            tracing::info!("shutting down: ending event streams, stopping solves");
-            stopping.shutdown.send_replace(true);
-            stopping.jobs.shutdown();
-        })
-        .await?;
+    let settings = listener::Settings {
+        max_connections: config.max_connections.max(1),
+        header_timeout: config.header_timeout,
+        body_timeout: config.body_timeout,
+        idle_timeout: config.idle_timeout,
+        shutdown_timeout: config.shutdown_timeout,
+    };
+    let deadline = listener::serve(listener, app, settings, async move {
+        shutdown.await;
+        tracing::info!("shutting down: ending event streams, stopping solves");
+        stopping.shutdown.send_replace(true);
+        stopping.jobs.shutdown();
+    })
+    .await;
     jobs.shutdown();
-    tokio::task::spawn_blocking(move || {
+    stop_workers(jobs, workers, maintenance, deadline).await?;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// Waits for the workers until `deadline`, then requeues this node's unfinished jobs. A
+/// worker still solving then is left to stop at its next shot: the store refuses its
+/// writes, since the run no longer holds the job.
+async fn stop_workers(
+    jobs: Arc<Jobs>,
+    workers: Vec<std::thread::JoinHandle<()>>,
+    maintenance: Option<std::thread::JoinHandle<()>>,
+    deadline: std::time::Instant,
+) -> anyhow::Result<()> {
+    // Joined on a thread of its own, not a blocking task: the runtime would wait for that
+    // one to finish when it is dropped.
+    let (joined, stopped) = tokio::sync::oneshot::channel();
+    let joining = std::thread::Builder::new().name("gnrad-stop".into()).spawn(move || {
         for w in workers {
             let _ = w.join();
         }
+        let _ = joined.send(());
+    });
+    if let Err(e) = joining {
+        tracing::warn!("cannot wait for the workers: {e}");
+    } else if tokio::time::timeout_at(deadline.into(), stopped).await.is_err() {
+        tracing::warn!("workers still solving at the shutdown deadline; requeueing their jobs");
+    }
+    tokio::task::spawn_blocking(move || {
         // Heartbeats went on while the workers finished storing; now they can stop.
         jobs.stop_maintenance();
         if let Some(m) = maintenance {
@@ -168,7 +220,6 @@ pub async fn serve(
         jobs.release_all();
     })
     .await?;
-    tracing::info!("stopped");
     Ok(())
 }
 

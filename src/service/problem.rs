@@ -30,6 +30,8 @@ pub enum ApiError {
     Script { errors: Vec<ScriptError>, limit: Option<LimitJson> },
     #[error("the request body is over the limit of {0} bytes")]
     BodyTooLarge(usize),
+    #[error("the request body did not arrive within {} s", .0.as_secs_f64())]
+    BodyTimeout(std::time::Duration),
     #[error("the body must be a Gn script sent as text/plain")]
     UnsupportedMediaType,
     #[error("the queue is full; try again later")]
@@ -50,6 +52,8 @@ pub enum ApiError {
     BadRequest(String),
     #[error("the server is shutting down")]
     ShuttingDown,
+    #[error("every connection this server takes is busy with a request; try again shortly")]
+    TooManyConnections,
     #[error("the job store is unavailable: {0}")]
     StoreUnavailable(String),
     #[error("internal error: {0}")]
@@ -63,6 +67,7 @@ impl ApiError {
             ApiError::Script { limit: Some(_), .. } => "scene_too_large",
             ApiError::Script { .. } => "script_invalid",
             ApiError::BodyTooLarge(_) => "body_too_large",
+            ApiError::BodyTimeout(_) => "body_timeout",
             ApiError::UnsupportedMediaType => "unsupported_media_type",
             ApiError::QueueFull => "queue_full",
             ApiError::NotFound => "job_not_found",
@@ -73,6 +78,7 @@ impl ApiError {
             ApiError::Unauthorized => "unauthorized",
             ApiError::BadRequest(_) => "bad_request",
             ApiError::ShuttingDown => "shutting_down",
+            ApiError::TooManyConnections => "too_many_connections",
             ApiError::StoreUnavailable(_) => "store_unavailable",
             ApiError::Internal(_) => "internal",
         }
@@ -82,13 +88,16 @@ impl ApiError {
         match self {
             ApiError::Script { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::BodyTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::BodyTimeout(_) => StatusCode::REQUEST_TIMEOUT,
             ApiError::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::QueueFull => StatusCode::TOO_MANY_REQUESTS,
             ApiError::NotFound | ApiError::NoSuchResult => StatusCode::NOT_FOUND,
             ApiError::NotFinished(_) | ApiError::AlreadyFinished(_) | ApiError::StillActive(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
-            ApiError::ShuttingDown | ApiError::StoreUnavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::ShuttingDown | ApiError::StoreUnavailable(_) | ApiError::TooManyConnections => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -141,6 +150,9 @@ struct Problem<'a> {
 /// Seconds a client should wait before retrying a full queue.
 pub const RETRY_AFTER_SECONDS: u32 = 5;
 
+/// Seconds a client should wait before retrying when every connection is busy.
+pub const CONNECTIONS_RETRY_AFTER_SECONDS: u32 = 1;
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let status = self.status();
@@ -176,6 +188,14 @@ impl IntoResponse for ApiError {
                 headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
             }
             _ => {}
+        }
+        // The request was not read to its end (or the connection is refused): the
+        // connection cannot carry another request.
+        if matches!(self, ApiError::BodyTooLarge(_) | ApiError::BodyTimeout(_) | ApiError::TooManyConnections) {
+            headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
+        }
+        if matches!(self, ApiError::TooManyConnections) {
+            headers.insert(header::RETRY_AFTER, HeaderValue::from(CONNECTIONS_RETRY_AFTER_SECONDS));
         }
         response
     }

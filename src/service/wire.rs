@@ -10,6 +10,15 @@ use uuid::Uuid;
 use crate::export::OUTPUTS;
 use crate::store::{JobRecord, Status};
 
+/// A job id as the API writes it (lowercase and hyphenated), the only spelling a path
+/// may use: one job has one URL, and other spellings (braces, `urn:uuid:`, no hyphens,
+/// upper case) name no job.
+pub fn parse_job_id(id: &str) -> Option<Uuid> {
+    let uuid = Uuid::try_parse(id).ok()?;
+    let mut canonical = [0u8; uuid::fmt::Hyphenated::LENGTH];
+    (uuid.hyphenated().encode_lower(&mut canonical) == id).then_some(uuid)
+}
+
 /// A job, as `GET /v1/jobs/{id}` and the `status` event show it.
 #[derive(Serialize)]
 pub struct JobJson {
@@ -175,6 +184,21 @@ pub struct ProgressEvent<'a> {
 mod tests {
     use super::*;
     use std::time::Duration;
+
+    #[test]
+    fn a_job_id_has_one_spelling() {
+        let id = "67e55044-10b1-426f-9247-bb680e5fe0c8";
+        assert_eq!(parse_job_id(id).map(|u| u.to_string()), Some(id.to_string()));
+        for other in [
+            "67E55044-10B1-426F-9247-BB680E5FE0C8",
+            "67e5504410b1426f9247bb680e5fe0c8",
+            "{67e55044-10b1-426f-9247-bb680e5fe0c8}",
+            "urn:uuid:67e55044-10b1-426f-9247-bb680e5fe0c8",
+            "not-a-uuid",
+        ] {
+            assert_eq!(parse_job_id(other), None, "{other}");
+        }
+    }
 
     #[test]
     fn rfc3339_formats_utc() {
