@@ -201,7 +201,7 @@ async fn a_client_that_stops_reading_is_closed_after_the_idle_timeout() {
     let (bytes, end) = read_until_closed(&mut stream, Duration::from_secs(10)).await;
     assert_eq!(end, End::Closed);
     assert!(bytes.len() < 1000 * one, "{} bytes: every response was sent", bytes.len());
-    println!("a client that stopped reading was closed after {} of {} bytes of responses", bytes.len(), 1000 * one);
+    println!("a client that stopped reading was closed: {} bytes read of {} asked for", bytes.len(), 1000 * one);
     server.stop().await;
 }
 

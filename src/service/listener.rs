@@ -6,42 +6,31 @@
 //!   requests, or still sending its headers), so idle and slow sockets cannot lock
 //!   clients out; if every open connection has a request in flight, the new one is
 //!   answered `503 too_many_connections` with `Connection: close` and closed.
-//! - A request's headers must arrive within `header_timeout` of its first byte (of the
-//!   connection opening, for the first request); a connection may wait `idle_timeout`
-//!   between requests, and a response its client does not read for `idle_timeout` is
-//!   abandoned. The body has `body_timeout` ([`TimedBody`]).
+//! - Each connection keeps its time bounds ([`connection`]): `header_timeout` for a
+//!   request's headers, `idle_timeout` between requests and for a client that stops
+//!   reading; a request's body has `body_timeout` ([`body`](super::body)).
+//! - Accept errors (EMFILE: out of file descriptors) pause the loop briefly, are logged
+//!   once a burst, and close the longest-waiting connection to free a descriptor.
 //! - Shutdown stops accepting at once, lets the requests in flight finish until its
 //!   deadline, then closes every connection still open.
-//!
-//! hyper's own `header_read_timeout` is not used: in hyper 1.13 its timer starts as soon
-//! as a keep-alive connection goes idle, so it would close idle connections after the
-//! header timeout rather than the idle timeout.
 
 use std::collections::HashMap;
-use std::convert::Infallible;
 use std::future::Future;
 use std::io;
-use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::task::{Context, Poll, Waker};
 use std::time::Duration;
 
-use axum::body::{Body, Bytes};
-use axum::http::{Request, Response};
+use axum::http::header;
 use axum::response::IntoResponse;
 use axum::Router;
-use hyper::body::{Body as HttpBody, Frame, Incoming, SizeHint};
-use hyper::server::conn::http1;
-use hyper_util::rt::TokioIo;
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadBuf};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::{watch, Notify, Semaphore};
+use tokio::sync::{watch, Semaphore};
 use tokio::task::JoinSet;
-use tokio::time::{Instant, Sleep};
-use tower::ServiceExt as _;
+use tokio::time::Instant;
 
-use super::body::TimedBody;
+use super::connection::{self, Conn};
 use super::problem::ApiError;
 
 /// The bounds of every connection (from [`Config`](super::Config)).
@@ -65,8 +54,8 @@ const REFUSAL_DISCARD: usize = 64 * 1024;
 /// The pause after an accept error such as EMFILE (out of file descriptors).
 const ACCEPT_BACKOFF: Duration = Duration::from_millis(100);
 
-/// Accept errors closer together than this are one burst, logged once.
-const ACCEPT_BURST_GAP: Duration = Duration::from_secs(5);
+/// Accept errors, or refusals, closer together than this are one burst, logged once.
+const BURST_GAP: Duration = Duration::from_secs(5);
 
 /// Serves `app` on `listener` until `shutdown` completes, then stops accepting, lets the
 /// requests in flight finish until the shutdown deadline (returned) and closes the rest.
@@ -76,40 +65,28 @@ pub async fn serve(
     settings: Settings,
     shutdown: impl Future<Output = ()>,
 ) -> std::time::Instant {
-    let open = Arc::new(Registry::default());
-    let refusal: Arc<[u8]> = refusal_response().await.into();
-    let refusing = Arc::new(Semaphore::new(REFUSING_AT_ONCE));
-    let (stopping, _) = watch::channel(false);
-    let mut tasks = JoinSet::new();
-    let mut accept_errors = AcceptErrors::default();
+    let mut acceptor = Acceptor {
+        app,
+        settings,
+        open: Arc::new(Registry::default()),
+        refusal: refusal_response().await.into(),
+        refusing: Arc::new(Semaphore::new(REFUSING_AT_ONCE)),
+        stopping: watch::channel(false).0,
+        tasks: JoinSet::new(),
+        accept_errors: Burst::default(),
+        refusals: Burst::default(),
+    };
     tokio::pin!(shutdown);
     'accepting: loop {
         tokio::select! {
             biased;
             () = &mut shutdown => break,
-            Some(_) = tasks.join_next(), if !tasks.is_empty() => {}
+            Some(_) = acceptor.tasks.join_next(), if !acceptor.tasks.is_empty() => {}
             accepted = listener.accept() => match accepted {
-                Ok((stream, _)) => {
-                    accept_errors.recovered();
-                    match open.admit(settings.max_connections) {
-                        Some(conn) => {
-                            let connection = Connection { conn, app: app.clone(), settings, open: open.clone() };
-                            tasks.spawn(connection.run(stream, stopping.subscribe()));
-                        }
-                        None => match refusing.clone().try_acquire_owned() {
-                            Ok(permit) => {
-                                let refusal = refusal.clone();
-                                tasks.spawn(async move { refuse(stream, &refusal).await; drop(permit) });
-                            }
-                            Err(_) => drop(stream),
-                        },
-                    }
-                }
+                Ok((stream, _)) => acceptor.accepted(stream),
                 Err(e) if is_per_connection(&e) => {}
                 Err(e) => {
-                    accept_errors.failed(&e, open.len());
-                    // Out of descriptors: the longest-waiting idle connection makes room.
-                    open.evict_longest_waiting();
+                    acceptor.failed(&e);
                     tokio::select! {
                         () = tokio::time::sleep(ACCEPT_BACKOFF) => {}
                         () = &mut shutdown => break 'accepting,
@@ -120,17 +97,78 @@ pub async fn serve(
     }
     let deadline = std::time::Instant::now() + settings.shutdown_timeout;
     drop(listener);
-    stopping.send_replace(true);
+    acceptor.stopping.send_replace(true);
+    let mut tasks = std::mem::take(&mut acceptor.tasks);
     let drained = tokio::time::timeout_at(deadline.into(), async { while tasks.join_next().await.is_some() {} });
     if drained.await.is_err() {
         tracing::warn!(
-            connections = open.len(),
+            connections = acceptor.open.len(),
             timeout_s = settings.shutdown_timeout.as_secs_f64(),
             "shutdown deadline: closing the connections still open"
         );
         tasks.shutdown().await;
     }
     deadline
+}
+
+/// What the accept loop keeps: the open connections and their tasks, the refusals.
+struct Acceptor {
+    app: Router,
+    settings: Settings,
+    open: Arc<Registry>,
+    /// The 503 a refused connection gets, as bytes on the wire.
+    refusal: Arc<[u8]>,
+    refusing: Arc<Semaphore>,
+    /// Set when shutdown begins: connections finish their request and close.
+    stopping: watch::Sender<bool>,
+    /// Every connection's task (and every refusal's).
+    tasks: JoinSet<()>,
+    accept_errors: Burst,
+    refusals: Burst,
+}
+
+impl Acceptor {
+    /// Serves a new connection, or refuses it when the limit is reached and every open
+    /// connection has a request in flight.
+    fn accepted(&mut self, stream: TcpStream) {
+        if let Some(errors) = self.accept_errors.ended() {
+            tracing::info!(errors, "accepting connections again");
+        }
+        if let Some(conn) = self.open.admit(self.settings.max_connections) {
+            if let Some(refused) = self.refusals.ended() {
+                tracing::info!(refused, "admitting connections again");
+            }
+            let registered = Registered { conn: conn.clone(), open: self.open.clone() };
+            let serving = connection::serve(stream, conn, self.app.clone(), self.settings, self.stopping.subscribe());
+            self.tasks.spawn(async move {
+                serving.await;
+                drop(registered);
+            });
+            return;
+        }
+        if self.refusals.begins() {
+            let limit = self.settings.max_connections;
+            tracing::warn!(limit, "every connection has a request in flight: refusing new ones (503)");
+        }
+        // A flood of refusals is not answered: past a few at once, they are closed.
+        if let Ok(permit) = self.refusing.clone().try_acquire_owned() {
+            let refusal = self.refusal.clone();
+            self.tasks.spawn(async move {
+                refuse(stream, &refusal).await;
+                drop(permit);
+            });
+        }
+    }
+
+    /// After an accept error such as EMFILE: logged once a burst, and the connection that
+    /// has waited longest without a request is closed to free a descriptor.
+    fn failed(&mut self, e: &io::Error) {
+        if self.accept_errors.begins() {
+            let connections = self.open.len();
+            tracing::warn!(connections, "cannot accept connections ({e}); retrying every {ACCEPT_BACKOFF:?}");
+        }
+        self.open.evict_longest_waiting();
+    }
 }
 
 /// Errors of one connection that went away before it was accepted: nothing to wait for.
@@ -144,35 +182,36 @@ fn is_per_connection(e: &io::Error) -> bool {
     )
 }
 
-/// Logs the first accept error of a burst, and how many there were once accepting works.
+/// Events closer together than [`BURST_GAP`] are one burst, logged once as it begins
+/// and once when a later event finds it over.
 #[derive(Default)]
-struct AcceptErrors {
+struct Burst {
     count: u64,
     last: Option<Instant>,
 }
 
-impl AcceptErrors {
-    fn failed(&mut self, e: &io::Error, open: usize) {
-        if self.last.is_none_or(|t| t.elapsed() > ACCEPT_BURST_GAP) {
-            self.report();
-            tracing::warn!(connections = open, "cannot accept connections ({e}); retrying every {ACCEPT_BACKOFF:?}");
+impl Burst {
+    fn is_over(&self) -> bool {
+        self.last.is_none_or(|t| t.elapsed() > BURST_GAP)
+    }
+
+    /// Counts an event; true if it begins a burst.
+    fn begins(&mut self) -> bool {
+        let begins = self.is_over();
+        if begins {
+            self.count = 0;
         }
         self.count += 1;
         self.last = Some(Instant::now());
+        begins
     }
 
-    fn recovered(&mut self) {
-        if self.last.is_some_and(|t| t.elapsed() > ACCEPT_BURST_GAP) {
-            self.report();
+    /// How many events a burst that is over had, once.
+    fn ended(&mut self) -> Option<u64> {
+        if self.count == 0 || !self.is_over() {
+            return None;
         }
-    }
-
-    fn report(&mut self) {
-        if self.count > 0 {
-            tracing::info!(errors = self.count, "accepting connections again");
-        }
-        self.count = 0;
-        self.last = None;
+        Some(std::mem::take(&mut self.count))
     }
 }
 
@@ -181,7 +220,7 @@ async fn refusal_response() -> Vec<u8> {
     let (parts, body) = ApiError::TooManyConnections.into_response().into_parts();
     let body = axum::body::to_bytes(body, usize::MAX).await.unwrap_or_default();
     let mut bytes = format!("HTTP/1.1 {}\r\n", parts.status).into_bytes();
-    for (name, value) in &parts.headers {
+    for (name, value) in parts.headers.iter().filter(|(name, _)| *name != header::CONTENT_LENGTH) {
         bytes.extend_from_slice(name.as_str().as_bytes());
         bytes.extend_from_slice(b": ");
         bytes.extend_from_slice(value.as_bytes());
@@ -209,89 +248,6 @@ async fn refuse(mut stream: TcpStream, response: &[u8]) {
         Ok::<(), io::Error>(())
     };
     let _ = tokio::time::timeout(REFUSAL_LINGER, linger).await;
-}
-
-// ---- one connection ---------------------------------------------------------------
-
-/// Where a connection is between its requests.
-#[derive(Clone, Copy, Debug)]
-enum Phase {
-    /// Waiting for a request's headers: since the connection opened, or since the first
-    /// byte of a request that follows an idle spell.
-    Head { since: Instant },
-    /// A request is in flight (its body has a deadline of its own).
-    Busy,
-    /// Between requests.
-    Idle { since: Instant },
-}
-
-struct State {
-    phase: Phase,
-    /// The connection's task, as its last read that had to wait left it.
-    reader: Option<Waker>,
-}
-
-/// What the accept loop, the connection's I/O and its requests share.
-struct Conn {
-    id: u64,
-    state: Mutex<State>,
-    /// Notified to close the connection (to make room for a new one).
-    close: Notify,
-}
-
-impl Conn {
-    fn new(id: u64) -> Conn {
-        let state = State { phase: Phase::Head { since: Instant::now() }, reader: None };
-        Conn { id, state: Mutex::new(state), close: Notify::new() }
-    }
-
-    fn state(&self) -> MutexGuard<'_, State> {
-        self.state.lock().unwrap_or_else(|p| p.into_inner())
-    }
-
-    /// Since when the connection has waited with no request in flight, if it has none.
-    fn waiting_since(&self) -> Option<Instant> {
-        match self.state().phase {
-            Phase::Head { since } | Phase::Idle { since } => Some(since),
-            Phase::Busy => None,
-        }
-    }
-
-    /// When a read that waits must fail, and why; records the task to wake when that
-    /// changes.
-    fn read_deadline(&self, settings: &Settings, cx: &Context<'_>) -> Option<(Instant, &'static str)> {
-        let mut state = self.state();
-        state.reader = Some(cx.waker().clone());
-        match state.phase {
-            Phase::Head { since } => Some((since + settings.header_timeout, "request headers not received in time")),
-            Phase::Idle { since } => Some((since + settings.idle_timeout, "idle past the idle timeout")),
-            Phase::Busy => None,
-        }
-    }
-
-    fn bytes_arrived(&self) {
-        let mut state = self.state();
-        if let Phase::Idle { .. } = state.phase {
-            state.phase = Phase::Head { since: Instant::now() };
-        }
-    }
-
-    fn request_started(&self) {
-        self.state().phase = Phase::Busy;
-    }
-
-    /// The connection waits for its next request: its task is woken to arm the idle
-    /// timer (hyper reads next without polling again).
-    fn request_finished(&self) {
-        let reader = {
-            let mut state = self.state();
-            state.phase = Phase::Idle { since: Instant::now() };
-            state.reader.take()
-        };
-        if let Some(waker) = reader {
-            waker.wake();
-        }
-    }
 }
 
 /// The open connections, for the limit.
@@ -342,47 +298,6 @@ fn evict_longest_waiting(open: &mut HashMap<u64, Arc<Conn>>) -> bool {
     true
 }
 
-struct Connection {
-    conn: Arc<Conn>,
-    app: Router,
-    settings: Settings,
-    open: Arc<Registry>,
-}
-
-impl Connection {
-    /// Serves the connection until it ends, is evicted, or shutdown closes it.
-    async fn run(self, stream: TcpStream, mut stopping: watch::Receiver<bool>) {
-        let _ = stream.set_nodelay(true);
-        let conn = self.conn.clone();
-        let _registered = Registered { conn: conn.clone(), open: self.open.clone() };
-        let io = TokioIo::new(TimedIo::new(stream, conn.clone(), self.settings));
-        let service = ConnService { app: self.app, conn: conn.clone(), body_timeout: self.settings.body_timeout };
-        let mut builder = http1::Builder::new();
-        builder.header_read_timeout(None);
-        let http = builder.serve_connection(io, service);
-        tokio::pin!(http);
-        let mut draining = false;
-        loop {
-            tokio::select! {
-                result = http.as_mut() => {
-                    if let Err(e) = result {
-                        tracing::debug!(connection = conn.id, "connection ended: {e}");
-                    }
-                    return;
-                }
-                () = conn.close.notified() => return,
-                changed = stopping.changed(), if !draining => {
-                    draining = true;
-                    if changed.is_ok() {
-                        // Idle connections close now, busy ones after their response.
-                        http.as_mut().graceful_shutdown();
-                    }
-                }
-            }
-        }
-    }
-}
-
 /// Takes the connection out of the registry however it ends (even aborted).
 struct Registered {
     conn: Arc<Conn>,
@@ -392,173 +307,5 @@ struct Registered {
 impl Drop for Registered {
     fn drop(&mut self) {
         self.open.remove(self.conn.id);
-    }
-}
-
-/// The socket, failing a read that waits past the connection's header or idle deadline
-/// and a write that waits past the idle timeout (a client that stopped reading).
-struct TimedIo {
-    stream: TcpStream,
-    conn: Arc<Conn>,
-    settings: Settings,
-    read_timer: Pin<Box<Sleep>>,
-    read_timer_at: Option<Instant>,
-    write_timer: Pin<Box<Sleep>>,
-    write_blocked: bool,
-}
-
-impl TimedIo {
-    fn new(stream: TcpStream, conn: Arc<Conn>, settings: Settings) -> TimedIo {
-        let now = Instant::now();
-        TimedIo {
-            stream,
-            conn,
-            settings,
-            read_timer: Box::pin(tokio::time::sleep_until(now)),
-            read_timer_at: None,
-            write_timer: Box::pin(tokio::time::sleep_until(now)),
-            write_blocked: false,
-        }
-    }
-
-    fn poll_read_deadline(&mut self, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        let Some((deadline, late)) = self.conn.read_deadline(&self.settings, cx) else { return Poll::Pending };
-        if self.read_timer_at != Some(deadline) {
-            self.read_timer.as_mut().reset(deadline);
-            self.read_timer_at = Some(deadline);
-        }
-        match self.read_timer.as_mut().poll(cx) {
-            Poll::Ready(()) => Poll::Ready(Err(io::Error::new(io::ErrorKind::TimedOut, late))),
-            Poll::Pending => Poll::Pending,
-        }
-    }
-
-    /// Tracks a write that cannot proceed: an error once it has waited the idle timeout.
-    fn poll_write_deadline<T>(&mut self, cx: &mut Context<'_>, result: Poll<io::Result<T>>) -> Poll<io::Result<T>> {
-        if result.is_ready() {
-            self.write_blocked = false;
-            return result;
-        }
-        if !self.write_blocked {
-            self.write_blocked = true;
-            self.write_timer.as_mut().reset(Instant::now() + self.settings.idle_timeout);
-        }
-        match self.write_timer.as_mut().poll(cx) {
-            Poll::Ready(()) => {
-                Poll::Ready(Err(io::Error::new(io::ErrorKind::TimedOut, "the client stopped reading the response")))
-            }
-            Poll::Pending => Poll::Pending,
-        }
-    }
-}
-
-impl AsyncRead for TimedIo {
-    fn poll_read(self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &mut ReadBuf<'_>) -> Poll<io::Result<()>> {
-        let this = self.get_mut();
-        let before = buf.filled().len();
-        match Pin::new(&mut this.stream).poll_read(cx, buf) {
-            Poll::Ready(Ok(())) => {
-                if buf.filled().len() > before {
-                    this.conn.bytes_arrived();
-                }
-                Poll::Ready(Ok(()))
-            }
-            Poll::Ready(Err(e)) => Poll::Ready(Err(e)),
-            Poll::Pending => this.poll_read_deadline(cx),
-        }
-    }
-}
-
-impl AsyncWrite for TimedIo {
-    fn poll_write(self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &[u8]) -> Poll<io::Result<usize>> {
-        let this = self.get_mut();
-        let result = Pin::new(&mut this.stream).poll_write(cx, buf);
-        this.poll_write_deadline(cx, result)
-    }
-
-    fn poll_write_vectored(
-        self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        bufs: &[io::IoSlice<'_>],
-    ) -> Poll<io::Result<usize>> {
-        let this = self.get_mut();
-        let result = Pin::new(&mut this.stream).poll_write_vectored(cx, bufs);
-        this.poll_write_deadline(cx, result)
-    }
-
-    fn is_write_vectored(&self) -> bool {
-        self.stream.is_write_vectored()
-    }
-
-    fn poll_flush(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        let this = self.get_mut();
-        let result = Pin::new(&mut this.stream).poll_flush(cx);
-        this.poll_write_deadline(cx, result)
-    }
-
-    fn poll_shutdown(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        Pin::new(&mut self.get_mut().stream).poll_shutdown(cx)
-    }
-}
-
-/// The router, for one connection: each request's body gets its deadline, and the
-/// connection counts as busy from the request's headers to the end of its response.
-#[derive(Clone)]
-struct ConnService {
-    app: Router,
-    conn: Arc<Conn>,
-    body_timeout: Duration,
-}
-
-type ServiceFuture = Pin<Box<dyn Future<Output = Result<Response<ResponseBody>, Infallible>> + Send>>;
-
-impl hyper::service::Service<Request<Incoming>> for ConnService {
-    type Response = Response<ResponseBody>;
-    type Error = Infallible;
-    type Future = ServiceFuture;
-
-    fn call(&self, request: Request<Incoming>) -> ServiceFuture {
-        self.conn.request_started();
-        let in_flight = InFlight(self.conn.clone());
-        let body_timeout = self.body_timeout;
-        let request = request.map(|body| Body::new(TimedBody::new(body, body_timeout)));
-        let response = self.app.clone().oneshot(request);
-        Box::pin(async move {
-            let response = response.await?;
-            Ok(response.map(|body| ResponseBody { body, _in_flight: in_flight }))
-        })
-    }
-}
-
-/// Held from a request's headers until its response is written (or dropped): the
-/// connection is idle again from then on.
-struct InFlight(Arc<Conn>);
-
-impl Drop for InFlight {
-    fn drop(&mut self) {
-        self.0.request_finished();
-    }
-}
-
-/// A response body that keeps its request in flight until hyper has sent it.
-struct ResponseBody {
-    body: Body,
-    _in_flight: InFlight,
-}
-
-impl HttpBody for ResponseBody {
-    type Data = Bytes;
-    type Error = axum::Error;
-
-    fn poll_frame(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Result<Frame<Bytes>, axum::Error>>> {
-        Pin::new(&mut self.get_mut().body).poll_frame(cx)
-    }
-
-    fn is_end_stream(&self) -> bool {
-        self.body.is_end_stream()
-    }
-
-    fn size_hint(&self) -> SizeHint {
-        self.body.size_hint()
     }
 }

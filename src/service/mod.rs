@@ -10,6 +10,7 @@
 
 pub mod api;
 pub mod body;
+pub mod connection;
 pub mod events;
 pub mod jobs;
 pub mod listener;
@@ -137,7 +138,7 @@ pub async fn serve(
         progress_every: Duration::from_secs(1),
     };
     let jobs = tokio::task::spawn_blocking(move || Jobs::new(backend, jobs_config)).await??;
-    let workers = worker::spawn(config.workers, jobs.clone());
+    let workers_done = workers_stopped(worker::spawn(config.workers, jobs.clone()));
     let maintenance = jobs.spawn_maintenance();
     let openapi: serde_json::Value = serde_yaml::from_str(OPENAPI_YAML)?;
     let (shutdown_tx, _) = watch::channel(false);
@@ -182,9 +183,25 @@ pub async fn serve(
     })
     .await;
     jobs.shutdown();
-    stop_workers(jobs, workers, maintenance, deadline).await?;
+    stop_workers(jobs, workers_done, maintenance, deadline).await?;
     tracing::info!("stopped");
     Ok(())
+}
+
+/// Completes once every worker has returned. The workers are joined on a thread of
+/// their own, not a blocking task, which the runtime would wait for when it is dropped.
+fn workers_stopped(workers: Vec<std::thread::JoinHandle<()>>) -> tokio::sync::oneshot::Receiver<()> {
+    let (stopped, receiver) = tokio::sync::oneshot::channel();
+    let joining = std::thread::Builder::new().name("gnrad-join".into()).spawn(move || {
+        for w in workers {
+            let _ = w.join();
+        }
+        let _ = stopped.send(());
+    });
+    if let Err(e) = joining {
+        tracing::warn!("cannot watch the workers stop: {e}");
+    }
+    receiver
 }
 
 /// Waits for the workers until `deadline`, then requeues this node's unfinished jobs. A
@@ -192,22 +209,11 @@ pub async fn serve(
 /// writes, since the run no longer holds the job.
 async fn stop_workers(
     jobs: Arc<Jobs>,
-    workers: Vec<std::thread::JoinHandle<()>>,
+    stopped: tokio::sync::oneshot::Receiver<()>,
     maintenance: Option<std::thread::JoinHandle<()>>,
     deadline: std::time::Instant,
 ) -> anyhow::Result<()> {
-    // Joined on a thread of its own, not a blocking task: the runtime would wait for that
-    // one to finish when it is dropped.
-    let (joined, stopped) = tokio::sync::oneshot::channel();
-    let joining = std::thread::Builder::new().name("gnrad-stop".into()).spawn(move || {
-        for w in workers {
-            let _ = w.join();
-        }
-        let _ = joined.send(());
-    });
-    if let Err(e) = joining {
-        tracing::warn!("cannot wait for the workers: {e}");
-    } else if tokio::time::timeout_at(deadline.into(), stopped).await.is_err() {
+    if !matches!(tokio::time::timeout_at(deadline.into(), stopped).await, Ok(Ok(()))) {
         tracing::warn!("workers still solving at the shutdown deadline; requeueing their jobs");
     }
     tokio::task::spawn_blocking(move || {

@@ -184,18 +184,18 @@ impl IntoResponse for ApiError {
             ApiError::QueueFull | ApiError::StoreUnavailable(_) => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
             }
+            ApiError::TooManyConnections => {
+                headers.insert(header::RETRY_AFTER, HeaderValue::from(CONNECTIONS_RETRY_AFTER_SECONDS));
+            }
             ApiError::Unauthorized => {
                 headers.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
             }
             _ => {}
         }
-        // The request was not read to its end (or the connection is refused): the
-        // connection cannot carry another request.
+        // An over-limit or late body is not read to its end, and a refused connection's
+        // request not at all: the connection closes after this answer.
         if matches!(self, ApiError::BodyTooLarge(_) | ApiError::BodyTimeout(_) | ApiError::TooManyConnections) {
             headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
-        }
-        if matches!(self, ApiError::TooManyConnections) {
-            headers.insert(header::RETRY_AFTER, HeaderValue::from(CONNECTIONS_RETRY_AFTER_SECONDS));
         }
         response
     }
