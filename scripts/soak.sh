@@ -33,7 +33,7 @@
 #   sigterm           SIGTERM with a half-sent header and a half-sent body open (read
 #                     timeouts 600 s): exits within --shutdown-timeout + 4 s; the running
 #                     job is queued again after a restart
-#   full-disk         a 16 MB tmpfs as the data directory (needs `mount`, i.e. root;
+#   full-disk         a 64 MB tmpfs as the data directory (needs `mount`, i.e. root;
 #                     else SKIPPED), filled: /readyz 503, /healthz 200, submissions 503
 #                     with Retry-After, DELETE of a finished job 204, no warning logged
 #                     more than 5 times; after freeing the space, ready and solving again
@@ -45,7 +45,7 @@
 # SOAK_BODY_TIMEOUT, SOAK_SHUTDOWN_TIMEOUT, SOAK_MAX_CONNECTIONS, SOAK_SLOW_CLIENTS,
 # SOAK_IDLE_CONNECTIONS, SOAK_RSS_BOUND_MB, SOAK_RSS_ABORT_MB, SOAK_413_TRIES,
 # SOAK_STREAMS, SOAK_POLLERS, SOAK_POLL_SECONDS, SOAK_P99_MS, SOAK_BURST, SOAK_KILLS,
-# SOAK_SHUTDOWN_MARGIN, SOAK_FULL_SECONDS, SOAK_LOG_REPEATS, SOAK_RUST_LOG (the
+# SOAK_SHUTDOWN_MARGIN, SOAK_TMPFS_MB, SOAK_FULL_SECONDS, SOAK_LOG_REPEATS, SOAK_RUST_LOG (the
 # servers' RUST_LOG, default info).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -56,4 +56,4 @@ if [ -z "${GNRAD_BIN:-}" ]; then
 fi
 # The clients hold over a thousand sockets at once.
 ulimit -n "$(ulimit -Hn)" 2>/dev/null || ulimit -n 4096 2>/dev/null || true
-PYTHONDONTWRITEBYTECODE=1 exec python3 scripts/soak/main.py "$GNRAD_BIN" "$@"
+exec python3 scripts/soak/main.py "$GNRAD_BIN" "$@"

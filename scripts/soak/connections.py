@@ -9,8 +9,8 @@ import subprocess
 import time
 from collections import Counter
 
-from harness import (HOST, cancel, closed_by_peer, connect, get, is_final, is_running, long_script, status_line,
-                     submit_job, wait_for)
+from harness import (HOST, cancel, closed_by_peer, connect, get, is_final, is_running, long_script, percentile,
+                     status_line, submit_job, wait_for)
 
 
 def slow_headers(ctx):
@@ -84,9 +84,9 @@ def mark_closed(sel, sock, closed_after, opened):
 
 
 def idle_connections(ctx):
-    """More keep-alive connections than --max-connections: at most the limit are served,
-    /healthz answers a new connection within a bound, and the idle ones are closed after
-    the idle timeout."""
+    """More keep-alive connections than --max-connections: at most the limit stay open
+    (the others refused, or closed to make room), /healthz answers a new connection
+    within a bound, and the idle ones are closed after the idle timeout."""
     name = "idle-connections"
     limit = ctx.max_connections
     count = ctx.knob("SOAK_IDLE_CONNECTIONS", limit + 100)
@@ -109,7 +109,8 @@ def idle_connections(ctx):
     started = time.monotonic()
     pump(sel, conns, until=started + 1.0)
     first = Counter(classify(c) for c in conns.values())
-    served = first["served"]
+    held = first["held"]
+    survivors = [c for c in conns.values() if c["closed"] is None and c["answered"] is not None]
 
     probe_bound = idle + 3
     probe = None
@@ -132,18 +133,20 @@ def idle_connections(ctx):
     server.stop()
 
     open_left = sum(1 for c in conns.values() if c["closed"] is None)
-    idle_for = sorted(c["closed"] - c["answered"] for c in conns.values() if c["closed"] and c["answered"])
+    idle_for = sorted(c["closed"] - c["answered"] for c in survivors if c["closed"] is not None)
     problems = []
-    if served > limit:
-        problems.append(f"{served} of {count} connections served at once (--max-connections {limit})")
+    if held > limit:
+        problems.append(f"{held} of {count} connections held open at once (--max-connections {limit})")
     if probe is None:
         problems.append(f"/healthz on a new connection not answered within {probe_bound:g} s")
     if open_left:
         problems.append(f"{open_left} of {len(conns)} connections still open after {deadline - started:.0f} s")
-    closes = f"idle ones closed after {idle_for[0]:.1f}-{idle_for[-1]:.1f} s idle" if idle_for else "none closed"
+    closes = (f"the {len(survivors)} left open closed after {percentile(idle_for, 0.5):.1f} s idle "
+              f"(median; at most {idle_for[-1]:.1f} s)" if idle_for else "none closed")
     probe_text = f"{probe_after:.1f} s" if probe is not None else "never"
-    figures = (f"{count} keep-alive connections: {served} served, "
-               f"{first['refused'] + refused_at_connect} refused, {first['pending']} waiting "
+    figures = (f"{count} keep-alive connections: after 1 s {held} open and served, "
+               f"{first['closed'] + refused_at_connect} closed by the server, {first['refused']} refused "
+               f"open, {first['waiting']} waiting for an answer "
                f"(--max-connections {limit}); /healthz answered a new connection after {probe_text}; "
                f"{closes} (--idle-timeout {idle:g})")
     ctx.results.verdict(name, problems + server.missing_note("--max-connections", "--idle-timeout"), figures)
@@ -177,11 +180,11 @@ def pump(sel, conns, until, stop_when_all_closed=False):
 
 def classify(c):
     status = status_line(c["data"])
+    if c["closed"] is not None:
+        return "closed"
     if status == 200:
-        return "served"
-    if status is not None or c["closed"] is not None:
-        return "refused"
-    return "pending"
+        return "held"
+    return "refused" if status is not None else "waiting"
 
 
 def body_413(ctx):

@@ -56,13 +56,14 @@ def kill_9(ctx):
         crash_text = f"{crashed['status']} after {crashed['attempts']} attempts" + (f" ({code})" if code else "")
         if crashed["status"] != "failed" or crashed["attempts"] > max_attempts:
             problems.append(f"the job killed in every run is {crash_text}, --max-attempts {max_attempts}")
-    figures = (f"{kills} x kill -9 mid-solve and restart: {len(ends) - len(lost)} of {len(ends)} other jobs there, "
-               f"{dict(statuses)}; the job killed in every run: {crash_text}")
+    ended = ", ".join(f"{n} {status}" for status, n in statuses.most_common())
+    figures = (f"{kills} x kill -9 mid-solve and restart: {len(ends) - len(lost)} of {len(ends)} other jobs there "
+               f"({ended}); the job killed in every run: {crash_text}")
     ctx.results.verdict(name, problems, figures)
 
 
 def full_disk(ctx):
-    """On a 16 MB tmpfs filled to the last byte: /readyz 503 and /healthz 200,
+    """On a small tmpfs (64 MB) filled to the last byte: /readyz 503 and /healthz 200,
     submissions 503 with Retry-After, DELETE of a finished job works, the log does not
     repeat itself; after the space is freed, everything recovers."""
     name = "full-disk"
@@ -70,9 +71,10 @@ def full_disk(ctx):
     full_for = ctx.knob("SOAK_FULL_SECONDS", 10)
     mount = os.path.join(ctx.workdir, "full-disk-mount")
     os.makedirs(mount, exist_ok=True)
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16m", "tmpfs", mount], capture_output=True, text=True)
+    size = f"size={ctx.knob('SOAK_TMPFS_MB', 64)}m"
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", size, "tmpfs", mount], capture_output=True, text=True)
     if r.returncode != 0:
-        ctx.results.skipped(name, f"cannot mount a 16 MB tmpfs ({(r.stderr or r.stdout).strip() or 'mount failed'})")
+        ctx.results.skipped(name, f"cannot mount a tmpfs ({(r.stderr or r.stdout).strip() or 'mount failed'})")
         return
     ctx.mounts.append(mount)
     server = ctx.server(name, {"--workers": "2"}, data=os.path.join(mount, "data")).start()
@@ -182,10 +184,12 @@ def probe(port, path):
 
 
 def most_repeated_warning(log):
-    """The WARN or ERROR message logged most often (numbers and ids blanked), and its count."""
+    """The server's WARN or ERROR message logged most often (numbers and ids blanked), and
+    its count."""
     messages = Counter()
     for line in log.splitlines():
-        if " WARN " not in line and " ERROR " not in line:
+        # Request logs (tower_http's) follow the traffic; the server's own warnings should not.
+        if (" WARN " not in line and " ERROR " not in line) or "tower_http::trace" in line:
             continue
         text = re.sub(r"^\S+\s+", "", line)
         text = re.sub(r"[0-9a-f]{8}-[0-9a-f-]{27}", "ID", text)

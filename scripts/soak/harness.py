@@ -31,9 +31,8 @@ class Results:
         self.lines = []
 
     def _add(self, kind, name, text):
-        line = f"{kind} {name}: {text}"
-        self.lines.append((kind, line))
-        print(line, flush=True)
+        self.lines.append((kind, name, text))
+        print(f"{kind} {name}: {text}", flush=True)
 
     def held(self, name, text):
         self._add("HELD", name, text)
@@ -52,7 +51,10 @@ class Results:
             self.held(name, figures)
 
     def count(self, kind):
-        return sum(1 for k, _ in self.lines if k == kind)
+        return len(self.names(kind))
+
+    def names(self, kind):
+        return [name for k, name, _ in self.lines if k == kind]
 
 
 # ---- the server ---------------------------------------------------------------------

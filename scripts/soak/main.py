@@ -10,6 +10,8 @@ import sys
 import tempfile
 import time
 
+sys.dont_write_bytecode = True  # no __pycache__ left in the repository
+
 from connections import body_413, idle_connections, sigterm, slow_headers
 from faults import bad_database, full_disk, kill_9
 from harness import Binary, Results, Server, eprint
@@ -110,9 +112,10 @@ def main(argv):
     took = time.monotonic() - started
     print(f"soak: {results.count('HELD')} held, {results.count('FAILED')} failed, "
           f"{results.count('SKIPPED')} skipped in {took:.0f} s", flush=True)
-    for kind, line in results.lines:
-        if kind != "HELD":
-            print(f"  {line}", flush=True)
+    for kind in ("HELD", "FAILED", "SKIPPED"):
+        names = results.names(kind)
+        if names:
+            print(f"  {kind.lower()}: {', '.join(names)}", flush=True)
     keep_logs(workdir, everything=bool(os.environ.get("SOAK_KEEP")), logs=results.count("FAILED") > 0)
     return 1 if results.count("FAILED") else 0
 
