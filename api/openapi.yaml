@@ -54,7 +54,8 @@ components:
             Stable and machine-readable: script_invalid, scene_too_large, body_too_large,
             unsupported_media_type, queue_full, job_not_found, not_found, job_not_finished,
             job_finished, job_active, unauthorized, bad_request, shutting_down,
-            store_unavailable (503, with Retry-After), internal.
+            store_unavailable (503, with Retry-After), internal; and from /readyz, disk_full,
+            store_read_only and store_corrupt (503, with Retry-After).
         errors:
           type: array
           description: For script_invalid and scene_too_large, every error in the script.
@@ -248,10 +249,41 @@ paths:
             text/plain:
               schema:
                 type: string
+  /readyz:
+    get:
+      operationId: readyz
+      summary: Readiness.
+      description: |
+        200 when this node can take and run jobs: it is not shutting down, and its job store
+        answered and took a write (and, for the embedded store, has at least 16 MiB free)
+        within the last second. Public, like /healthz, which says only that the process is up.
+      responses:
+        "200":
+          description: The node is ready.
+          content:
+            text/plain:
+              schema:
+                type: string
+        "503":
+          description: |
+            Not ready; `code` says why: store_unavailable (the store does not answer, or is
+            locked by another process), disk_full, store_read_only, store_corrupt (with
+            Retry-After), or shutting_down.
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+          content:
+            application/problem+json:
+              schema:
+                $ref: "#/components/schemas/Problem"
   /metrics:
     get:
       operationId: metrics
-      summary: Prometheus metrics (queue depth, running, finished by status, solve seconds).
+      summary: Prometheus metrics (store up, queue depth, jobs by status, jobs this node finished, solve seconds).
+      description: |
+        Always 200. This node's own figures are always there; the store's current numbers
+        (gnrad_queue_depth, gnrad_jobs_running, gnrad_jobs) only while gnrad_store_up is 1.
       responses:
         "200":
           description: Prometheus text exposition.

@@ -25,6 +25,8 @@ USER gnrad
 WORKDIR /var/lib/gnrad
 ENV GNRAD_ADDR=0.0.0.0:8080
 EXPOSE 8080
+# Healthy = ready to take and run jobs: /readyz writes to the job store (and checks the
+# data directory's free space); /healthz would only say the process is up.
 HEALTHCHECK --interval=10s --timeout=3s --start-period=5s --retries=3 \
-    CMD curl -fsS http://127.0.0.1:8080/healthz || exit 1
+    CMD curl -fsS http://127.0.0.1:8080/readyz || exit 1
 ENTRYPOINT ["gnrad", "serve"]

@@ -23,6 +23,13 @@ services:
       GNRAD_ADDR: 0.0.0.0:8080
       GNRAD_DATABASE: postgres://gnrad:gnrad@postgres/gnrad
       GNRAD_NODE_ID: node-a
+    # Healthy = ready: the node writes to the shared queue (the Dockerfile's check too).
+    healthcheck:
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8080/readyz"]
+      interval: 10s
+      timeout: 3s
+      start_period: 5s
+      retries: 3
     depends_on:
       postgres:
         condition: service_healthy
@@ -40,9 +47,12 @@ services:
       - "8080:8080"
     volumes:
       - ./nginx.conf:/etc/nginx/conf.d/default.conf:ro
+    # Starts once both nodes can take jobs; nginx then spreads requests over them.
     depends_on:
-      - node-a
-      - node-b
+      node-a:
+        condition: service_healthy
+      node-b:
+        condition: service_healthy
 
 volumes:
   pgdata:

@@ -13,22 +13,6 @@ use std::time::Duration;
 use common::*;
 use gnrad::store::postgres::PostgresBackend;
 
-/// A fresh, empty database for one test, or `None` (skipped) without a server.
-fn fresh_database(test: &str) -> Option<String> {
-    let Ok(base) = std::env::var("GNRAD_TEST_DATABASE_URL") else {
-        if std::env::var("GNRAD_REQUIRE_POSTGRES").is_ok_and(|v| v == "1") {
-            panic!("GNRAD_REQUIRE_POSTGRES=1 but GNRAD_TEST_DATABASE_URL is not set");
-        }
-        eprintln!("\n*** SKIPPED {test}: GNRAD_TEST_DATABASE_URL is not set (see scripts/postgres-server.sh) ***\n");
-        return None;
-    };
-    let name = format!("gnrad_t_{}", uuid::Uuid::new_v4().simple());
-    let mut admin = postgres::Client::connect(&base, postgres::NoTls).expect("the test database server answers");
-    admin.batch_execute(&format!("CREATE DATABASE {name}")).expect("create a test database");
-    let (prefix, _) = base.rsplit_once('/').expect("a database URL ends in /DBNAME");
-    Some(format!("{prefix}/{name}"))
-}
-
 #[test]
 fn postgres_backend_conforms() {
     let Some(url) = fresh_database("postgres_backend_conforms") else { return };
@@ -93,57 +77,11 @@ async fn two_nodes_share_the_queue_and_survive_a_node_dying() {
     survivor.stop();
 }
 
-/// A TCP relay to the database that the test can cut and restore, to play the
-/// database going away and coming back.
-struct Relay {
-    addr: std::net::SocketAddr,
-    open: std::sync::Arc<std::sync::atomic::AtomicBool>,
-}
-
-impl Relay {
-    async fn start(target: String) -> Relay {
-        use std::sync::atomic::Ordering;
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let open = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
-        let flag = open.clone();
-        tokio::spawn(async move {
-            loop {
-                let Ok((mut inbound, _)) = listener.accept().await else { return };
-                if !flag.load(Ordering::SeqCst) {
-                    continue; // dropped: the connection is refused
-                }
-                let target = target.clone();
-                let flag = flag.clone();
-                tokio::spawn(async move {
-                    let Ok(mut outbound) = tokio::net::TcpStream::connect(&target).await else { return };
-                    let copy = tokio::io::copy_bidirectional(&mut inbound, &mut outbound);
-                    let watch = async {
-                        while flag.load(Ordering::SeqCst) {
-                            tokio::time::sleep(Duration::from_millis(20)).await;
-                        }
-                    };
-                    tokio::select! { _ = copy => {}, _ = watch => {} }
-                });
-            }
-        });
-        Relay { addr, open }
-    }
-
-    fn set_open(&self, open: bool) {
-        self.open.store(open, std::sync::atomic::Ordering::SeqCst);
-    }
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_node_refuses_writes_while_the_database_is_away_and_recovers() {
     let made = tokio::task::spawn_blocking(|| fresh_database("database_away")).await.unwrap();
     let Some(url) = made else { return };
-    // postgres://user@HOST:PORT/DB -> the same through the relay.
-    let rest = url.split_once('@').unwrap().1;
-    let (host_port, db) = rest.split_once('/').unwrap();
-    let relay = Relay::start(host_port.to_string()).await;
-    let relayed = format!("{}@{}/{db}", url.split_once('@').unwrap().0, relay.addr);
+    let (relay, relayed) = Relay::before(&url).await;
     let n = node("node-r", &relayed);
     let first = submit(&n.base, &scene("twopatch.gn")).await;
     wait_for(&n.base, &first, Duration::from_secs(60), |j| j["status"] == "succeeded").await;

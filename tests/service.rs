@@ -302,8 +302,18 @@ async fn many_concurrent_jobs_and_pollers_all_finish_once() {
     assert_eq!(page2["jobs"].as_array().unwrap().len(), 14);
     assert_eq!(page2["jobs"][0]["id"], ids[13].as_str());
     assert!(page2["next_cursor"].is_null());
-    let metrics = server.get("/metrics").send().await.unwrap().text().await.unwrap();
-    assert!(metrics.contains("gnrad_jobs_finished_total{status=\"succeeded\"} 24\n"), "{metrics}");
+    // The node counts a job it finished just after the store shows it finished.
+    let counted = "gnrad_jobs_finished_total{status=\"succeeded\"} 24\n";
+    let started = std::time::Instant::now();
+    let metrics = loop {
+        let metrics = server.get("/metrics").send().await.unwrap().text().await.unwrap();
+        if metrics.contains(counted) || started.elapsed() > Duration::from_secs(10) {
+            break metrics;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    assert!(metrics.contains(counted), "{metrics}");
+    assert!(metrics.contains("gnrad_jobs{status=\"succeeded\"} 24\n"), "{metrics}");
     assert!(metrics.contains("gnrad_solve_seconds_count 24\n"));
     if let Ok(server) = std::sync::Arc::try_unwrap(server) {
         server.stop().await;

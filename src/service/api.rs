@@ -16,11 +16,12 @@ use axum::{Json, Router};
 use uuid::Uuid;
 
 use super::events;
+use super::health;
 use super::jobs::Jobs;
 use super::problem::ApiError;
 use super::web;
 use super::wire::{JobJson, JobList};
-use super::{metrics, Shared};
+use super::Shared;
 use crate::export::{Output, OUTPUTS};
 use crate::scene::{Limits, Scene};
 use crate::store::{self, JobRecord, Status, StoreError};
@@ -34,6 +35,7 @@ pub const ROUTES: Routes = Routes;
 /// The routes besides the job outputs'.
 const FIXED_ROUTES: &[(&str, &str)] = &[
     ("GET", "/healthz"),
+    ("GET", "/readyz"),
     ("GET", "/metrics"),
     ("GET", "/openapi.json"),
     ("POST", "/v1/jobs"),
@@ -96,6 +98,7 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .route_layer(middleware::from_fn_with_state(shared.clone(), require_token));
     Router::new()
         .route("/healthz", get(healthz))
+        .route("/readyz", get(readyz))
         .route("/metrics", get(metrics_text))
         .route("/openapi.json", get(openapi))
         // The web front end (web.rs): public, outside the /v1 token check.
@@ -134,17 +137,22 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
 
 // ---- handlers ---------------------------------------------------------------------
 
+/// Liveness: the process answers. It asks the store nothing.
 async fn healthz() -> &'static str {
     "ok\n"
 }
 
+/// Readiness: this node can take and run jobs (the store answers and takes writes).
+async fn readyz(State(shared): State<Arc<Shared>>) -> Response {
+    match health::ready(&shared).await {
+        Ok(()) => ([(header::CONTENT_TYPE, "text/plain; charset=utf-8")], "ready\n").into_response(),
+        Err(e) => e.into_response(),
+    }
+}
+
+/// Always 200: the node's own figures, and the store's when it answers.
 async fn metrics_text(State(shared): State<Arc<Shared>>) -> Response {
-    let jobs = shared.jobs.clone();
-    let counts = blocking(&shared, |j| j.counts()).await;
-    let text = match counts {
-        Ok(counts) => metrics::render(&counts, &jobs.solve_seconds(), shared.config.workers),
-        Err(e) => return e.into_response(),
-    };
+    let text = health::metrics_text(&shared).await;
     ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], text).into_response()
 }
 

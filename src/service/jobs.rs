@@ -12,12 +12,12 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
-use super::metrics::Histogram;
+use super::metrics::{FinishedCounter, Histogram};
 use crate::scene::{Limits, Scene};
 use crate::solve::Cancel;
 use crate::store::{
     Backend, Counts, JobError, JobId, JobProgress, JobRecord, NewJob, Outcome, Results, Run, SceneSummary, Status,
-    StoreError,
+    StoreError, Unready,
 };
 
 /// How this node uses the store.
@@ -77,6 +77,8 @@ pub struct Jobs {
     local: Mutex<Local>,
     /// Wall time of this node's runs, for `/metrics`.
     solve_seconds: Mutex<Histogram>,
+    /// The jobs this node finished, for `/metrics`.
+    finished: FinishedCounter,
     /// Workers wait here; woken by a local submit, and by polling for other nodes'.
     work: Condvar,
 }
@@ -97,6 +99,7 @@ impl Jobs {
             config,
             local: Mutex::new(Local::default()),
             solve_seconds: Mutex::new(Histogram::default()),
+            finished: FinishedCounter::default(),
             work: Condvar::new(),
         }))
     }
@@ -165,6 +168,7 @@ impl Jobs {
                             let message = errors.first().map_or_else(String::new, |e| e.message.clone());
                             let error = JobError { code: "script_invalid".into(), message };
                             let _ = self.backend.finish(id, self.run(attempt), Outcome::Failed, None, Some(&error));
+                            self.count_if_ended_by(id, attempt);
                             continue;
                         }
                     };
@@ -262,6 +266,7 @@ impl Jobs {
                     tracing::error!(job = %id, "job left running for its lease to expire: {e}");
                 }
             }
+            self.count_if_ended_by(id, attempt);
         }
         self.forget_run(id, attempt);
     }
@@ -284,6 +289,9 @@ impl Jobs {
 
     pub fn cancel(&self, id: JobId) -> Result<JobRecord, StoreError> {
         let record = self.backend.cancel(id)?;
+        if record.status == Status::Canceled {
+            self.finished.add(Status::Canceled); // it was queued: this cancel ended it
+        }
         if let Some(run) = self.local().running.get(&id) {
             run.cancel.cancel(); // running here: stop at the next shot, now
         }
@@ -340,6 +348,42 @@ impl Jobs {
 
     pub fn solve_seconds(&self) -> Histogram {
         self.solve_seconds.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    /// The jobs this node finished since it started, by final status.
+    pub fn finished_here(&self) -> [(Status, u64); 3] {
+        self.finished.totals()
+    }
+
+    /// How many jobs this node's workers are running.
+    pub fn running_here(&self) -> usize {
+        self.local().running.len()
+    }
+
+    /// Counts a job this run ended, as the store shows it after the run's `finish` (which
+    /// the store ignores from a run that lost the job).
+    fn count_if_ended_by(&self, id: JobId, attempt: u32) {
+        let Ok(Some(record)) = self.backend.get(id) else { return };
+        let this_run = record.node.as_deref() == Some(self.config.node.as_str()) && record.attempts == attempt;
+        let lost = record.error.as_ref().is_some_and(|e| e.code == "attempts_exhausted");
+        if this_run && !lost {
+            self.finished.add(record.status);
+        }
+    }
+
+    /// Counts the lost runs this node's upkeep ended (canceled, or failed after their
+    /// last attempt) rather than requeued.
+    fn count_ended_lost_runs(&self, ids: &[JobId]) {
+        for id in ids {
+            if let Ok(Some(record)) = self.backend.get(*id) {
+                self.finished.add(record.status);
+            }
+        }
+    }
+
+    /// The readiness probe: `Ok` when the store takes this node's writes.
+    pub fn probe(&self) -> Result<(), Unready> {
+        self.backend.probe(&self.config.node)
     }
 
     /// A receiver that changes when this node changes the job (event streams also
@@ -406,6 +450,7 @@ impl Jobs {
         }
         match self.backend.requeue_expired(self.config.max_attempts) {
             Ok(ids) => {
+                self.count_ended_lost_runs(&ids);
                 for id in ids {
                     tracing::info!(job = %id, "a node lost the job; requeued (or failed after its last attempt)");
                     self.notify(id);

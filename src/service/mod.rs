@@ -7,6 +7,7 @@
 
 pub mod api;
 pub mod events;
+pub mod health;
 pub mod jobs;
 pub mod metrics;
 pub mod problem;
@@ -94,6 +95,8 @@ pub struct Shared {
     pub shutdown: watch::Sender<bool>,
     /// `api/openapi.yaml` converted once, at start.
     pub openapi_json: String,
+    /// The readiness probe's latest answer, for `/readyz`.
+    pub readiness: health::Readiness,
 }
 
 /// Serves on `listener` until `shutdown` completes, then stops everything and returns
@@ -125,6 +128,7 @@ pub async fn serve(
         jobs: jobs.clone(),
         shutdown: shutdown_tx,
         openapi_json: openapi.to_string(),
+        readiness: health::Readiness::default(),
     });
 
     let mut app = api::router(shared.clone()).layer(

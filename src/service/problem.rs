@@ -6,7 +6,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 
 use crate::gn::{Diagnostic, LineIndex};
-use crate::store::StoreError;
+use crate::store::{StoreError, Unready};
 
 /// One script error, as the API reports it.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -52,6 +52,9 @@ pub enum ApiError {
     ShuttingDown,
     #[error("the job store is unavailable: {0}")]
     StoreUnavailable(String),
+    /// `/readyz`: this node cannot take and run jobs now.
+    #[error("this node cannot take jobs: {0}")]
+    NotReady(Unready),
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -74,6 +77,7 @@ impl ApiError {
             ApiError::BadRequest(_) => "bad_request",
             ApiError::ShuttingDown => "shutting_down",
             ApiError::StoreUnavailable(_) => "store_unavailable",
+            ApiError::NotReady(unready) => unready.reason.code(),
             ApiError::Internal(_) => "internal",
         }
     }
@@ -88,7 +92,9 @@ impl ApiError {
             ApiError::NotFinished(_) | ApiError::AlreadyFinished(_) | ApiError::StillActive(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
-            ApiError::ShuttingDown | ApiError::StoreUnavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::ShuttingDown | ApiError::StoreUnavailable(_) | ApiError::NotReady(_) => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -119,7 +125,7 @@ impl From<StoreError> for ApiError {
             StoreError::Transition(t) => ApiError::Internal(t.to_string()),
             StoreError::StillActive(s) => ApiError::StillActive(s.as_str()),
             StoreError::Unavailable(m) => ApiError::StoreUnavailable(m),
-            StoreError::Corrupt(m) => ApiError::Internal(m),
+            StoreError::Corrupt(m) | StoreError::Refused(m) => ApiError::Internal(m),
         }
     }
 }
@@ -169,7 +175,7 @@ impl IntoResponse for ApiError {
         let headers = response.headers_mut();
         headers.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
         match self {
-            ApiError::QueueFull | ApiError::StoreUnavailable(_) => {
+            ApiError::QueueFull | ApiError::StoreUnavailable(_) | ApiError::NotReady(_) => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
             }
             ApiError::Unauthorized => {

@@ -9,7 +9,10 @@
 //! job's lease and are refused from any other ([`runs`]): a node that lost its lease
 //! cannot overwrite the rerun.
 
+pub mod data_dir;
+pub mod integrity;
 pub mod postgres;
+pub mod probe;
 pub mod rows;
 pub mod runs;
 pub mod sqlite;
@@ -19,6 +22,7 @@ use std::time::{Duration, SystemTime};
 
 use uuid::Uuid;
 
+pub use probe::{Unready, UnreadyReason};
 use state::TransitionError;
 pub use state::{Outcome, Status};
 
@@ -178,6 +182,10 @@ pub enum StoreError {
     /// Stored data that does not parse (a bug or a foreign writer).
     #[error("corrupt job data: {0}")]
     Corrupt(String),
+    /// The store will not open on what it found (a damaged file, a used data directory
+    /// whose database is gone): the message says what and what to do.
+    #[error("the job store will not open: {0}")]
+    Refused(String),
 }
 
 /// The job queue and the artifact store. Blocking: call it from worker threads or
@@ -224,6 +232,10 @@ pub trait Backend: Send + Sync {
     fn artifact(&self, id: JobId, name: &str) -> Result<Option<Vec<u8>>, StoreError>;
     /// Forgets the oldest finished jobs beyond `keep`.
     fn evict_finished(&self, keep: u64) -> Result<u64, StoreError>;
+    /// The readiness probe: a real committed write (this node's row in a small table)
+    /// and, where the store is on a local disk, its free space. `Ok` when `node` can take
+    /// and run jobs.
+    fn probe(&self, node: &str) -> Result<(), Unready>;
 }
 
 /// Milliseconds since the Unix epoch, as the backends store times.

@@ -52,6 +52,10 @@ CREATE TABLE IF NOT EXISTS gnrad_artifacts (
 );
 ";
 
+/// The readiness probe's table: one row per node, rewritten by each probe.
+const PROBE_SCHEMA: &str =
+    "CREATE TABLE IF NOT EXISTS gnrad_node_probe (node TEXT PRIMARY KEY, probed_at TIMESTAMPTZ NOT NULL)";
+
 /// `NOW()` in Unix milliseconds, in SQL.
 const NOW_MS: &str = "(EXTRACT(EPOCH FROM clock_timestamp()) * 1000)::BIGINT";
 
@@ -131,6 +135,7 @@ impl PostgresBackend {
             .options("-c statement_timeout=15000 -c lock_timeout=10000");
         let backend = PostgresBackend { config, client: Mutex::new(None) };
         backend.with(|c| Ok(c.batch_execute(SCHEMA)?))?;
+        backend.with(|c| Ok(c.batch_execute(PROBE_SCHEMA)?))?;
         Ok(backend)
     }
 
@@ -446,6 +451,49 @@ impl Backend for PostgresBackend {
             Ok(ids.len() as u64)
         })
     }
+
+    fn probe(&self, node: &str) -> Result<(), Unready> {
+        let mut written = None;
+        let connected = self.with(|c| {
+            let result = c.execute(
+                "INSERT INTO gnrad_node_probe (node, probed_at) VALUES ($1, clock_timestamp())
+                 ON CONFLICT (node) DO UPDATE SET probed_at = EXCLUDED.probed_at",
+                &[&node],
+            );
+            // A refused write on a live connection keeps the connection (`with` drops it
+            // only on an error it sees).
+            match result {
+                Ok(_) => Ok(()),
+                Err(e) if e.as_db_error().is_some() && !c.is_closed() => {
+                    written = Some(e);
+                    Ok(())
+                }
+                Err(e) => Err(e.into()),
+            }
+        });
+        match (connected, written) {
+            (Err(e), _) => Err(Unready::new(UnreadyReason::StoreUnavailable, e.to_string())),
+            (Ok(()), Some(e)) => Err(unready(&e)),
+            (Ok(()), None) => Ok(()),
+        }
+    }
+}
+
+/// Why the database refused a probe's write, in the probe's terms.
+fn unready(e: &::postgres::Error) -> Unready {
+    use ::postgres::error::SqlState;
+    let Some(db) = e.as_db_error() else { return Unready::new(UnreadyReason::StoreUnavailable, e.to_string()) };
+    let code = db.code();
+    let reason = if *code == SqlState::DISK_FULL {
+        UnreadyReason::DiskFull
+    } else if *code == SqlState::READ_ONLY_SQL_TRANSACTION {
+        UnreadyReason::ReadOnly
+    } else if *code == SqlState::DATA_CORRUPTED || *code == SqlState::INDEX_CORRUPTED {
+        UnreadyReason::Corrupt
+    } else {
+        UnreadyReason::StoreUnavailable
+    };
+    Unready::new(reason, format!("{}: {}", db.severity(), db.message()))
 }
 
 /// Requeues (or, past `max_attempts`, fails; or, if cancel was asked, cancels) running

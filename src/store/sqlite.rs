@@ -1,13 +1,15 @@
 //! The embedded backend: one SQLite database (WAL) in the data directory, jobs and
 //! artifacts (as blobs) in it, so a restart on the same directory loses nothing.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, SystemTime};
 
 use rusqlite::{params, Connection, OptionalExtension, Row, TransactionBehavior};
 use uuid::Uuid;
 
+use super::data_dir::DataDir;
+use super::integrity;
 use super::rows::{self, JobRow, COLUMNS};
 use super::runs::{finish_status, lost_run, LostRun};
 use super::state::{transition, Effect, Event};
@@ -53,7 +55,17 @@ CREATE TABLE IF NOT EXISTS artifacts (
 
 pub struct SqliteBackend {
     conn: Mutex<Connection>,
+    /// The data directory (`None` in memory): the readiness probe checks its free space.
+    dir: Option<PathBuf>,
 }
+
+/// How long a statement waits for a lock another process holds.
+const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long the readiness probe waits for one: a database locked longer is not ready.
+const PROBE_BUSY_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// The readiness probe's table: one row per node, rewritten by each probe.
+const PROBE_SCHEMA: &str = "CREATE TABLE IF NOT EXISTS node_probe (node TEXT PRIMARY KEY, probed_ms INTEGER NOT NULL)";
 
 fn unavailable(e: rusqlite::Error) -> StoreError {
     StoreError::Unavailable(e.to_string())
@@ -118,27 +130,38 @@ fn status_in(conn: &Connection, id: &str) -> Result<Status, StoreError> {
 }
 
 impl SqliteBackend {
-    /// Opens (creating if needed) `dir/gnrad.sqlite3`.
+    /// Opens (creating if needed) `dir/gnrad.sqlite3`, after checking the directory (a
+    /// used one whose database is gone is refused, see [`data_dir`](super::data_dir)) and
+    /// the file's integrity.
     pub fn open(dir: &Path) -> Result<SqliteBackend, StoreError> {
         std::fs::create_dir_all(dir)
             .map_err(|e| StoreError::Unavailable(format!("cannot create {}: {e}", dir.display())))?;
-        let conn = Connection::open(dir.join("gnrad.sqlite3"))?;
-        SqliteBackend::init(conn)
+        let data = DataDir::new(dir);
+        let marker = data.check_files()?;
+        let conn = Connection::open(data.database())?;
+        conn.busy_timeout(BUSY_TIMEOUT)?;
+        let took = integrity::check(&conn, &data)?;
+        tracing::info!(database = %data.database().display(), ms = took.as_millis() as u64, "database checked");
+        let store_id = data.check_identity(&conn, marker)?;
+        let backend = SqliteBackend::init(conn, Some(dir.to_path_buf()))?;
+        data.record(&backend.lock(), &store_id)?;
+        Ok(backend)
     }
 
     /// A private in-memory database, for tests.
     pub fn in_memory() -> Result<SqliteBackend, StoreError> {
-        SqliteBackend::init(Connection::open_in_memory()?)
+        SqliteBackend::init(Connection::open_in_memory()?, None)
     }
 
-    fn init(conn: Connection) -> Result<SqliteBackend, StoreError> {
+    fn init(conn: Connection, dir: Option<PathBuf>) -> Result<SqliteBackend, StoreError> {
         // WAL: readers do not block the writer; NORMAL sync is durable across process
         // crashes (kill -9), which is what a render node needs.
         conn.pragma_update(None, "journal_mode", "WAL")?;
         conn.pragma_update(None, "synchronous", "NORMAL")?;
-        conn.busy_timeout(Duration::from_secs(5))?;
+        conn.busy_timeout(BUSY_TIMEOUT)?;
         conn.execute_batch(SCHEMA)?;
-        Ok(SqliteBackend { conn: Mutex::new(conn) })
+        conn.execute_batch(PROBE_SCHEMA)?;
+        Ok(SqliteBackend { conn: Mutex::new(conn), dir })
     }
 
     fn lock(&self) -> MutexGuard<'_, Connection> {
@@ -421,6 +444,42 @@ impl Backend for SqliteBackend {
         tx.commit()?;
         Ok(old.len() as u64)
     }
+
+    fn probe(&self, node: &str) -> Result<(), Unready> {
+        if let Some(dir) = &self.dir {
+            probe::check_free_space(dir)?;
+        }
+        probe_write(&self.lock(), node).map_err(unready)
+    }
+}
+
+/// Upserts `node`'s probe row, waiting at most [`PROBE_BUSY_TIMEOUT`] for a lock.
+fn probe_write(conn: &Connection, node: &str) -> rusqlite::Result<()> {
+    conn.busy_timeout(PROBE_BUSY_TIMEOUT)?;
+    let written = conn.execute(
+        "INSERT INTO node_probe (node, probed_ms) VALUES (?1, ?2)
+         ON CONFLICT (node) DO UPDATE SET probed_ms = excluded.probed_ms",
+        params![node, now_ms()],
+    );
+    conn.busy_timeout(BUSY_TIMEOUT)?;
+    written.map(|_| ())
+}
+
+/// Why a probe's write failed, in the probe's terms.
+fn unready(e: rusqlite::Error) -> Unready {
+    let reason = match e.sqlite_error_code() {
+        Some(rusqlite::ErrorCode::DiskFull) => UnreadyReason::DiskFull,
+        Some(rusqlite::ErrorCode::ReadOnly) => UnreadyReason::ReadOnly,
+        Some(rusqlite::ErrorCode::DatabaseCorrupt | rusqlite::ErrorCode::NotADatabase) => UnreadyReason::Corrupt,
+        Some(rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked) => {
+            return Unready::new(
+                UnreadyReason::StoreUnavailable,
+                format!("the database is locked by another process: {e}"),
+            );
+        }
+        _ => UnreadyReason::StoreUnavailable,
+    };
+    Unready::new(reason, e.to_string())
 }
 
 /// Requeues (or, past `max_attempts`, fails; or, if cancel was asked, cancels) running jobs.

@@ -29,6 +29,15 @@ pub fn run_all(b: &dyn Backend) {
     leases(b);
     listing(b);
     frames(b);
+    probe(b);
+}
+
+/// A store that takes writes passes its readiness probe, again and again (each probe
+/// rewrites the node's row), for every node.
+fn probe(b: &dyn Backend) {
+    for node in ["probe-a", "probe-a", "probe-b"] {
+        assert_eq!(b.probe(node), Ok(()), "{node}");
+    }
 }
 
 fn lifecycle(b: &dyn Backend) {

@@ -5,6 +5,7 @@
 #![allow(dead_code, unused_imports)]
 
 pub mod conformance;
+pub mod database;
 pub mod http;
 pub mod jobs;
 pub mod node;
@@ -12,6 +13,7 @@ pub mod scripts;
 pub mod server;
 pub mod solve;
 
+pub use database::{fresh_database, Relay};
 pub use http::{client, Client, Response};
 pub use jobs::*;
 pub use node::Node;

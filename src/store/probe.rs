@@ -1,0 +1,121 @@
+//! The readiness probe's answer: whether the store can take and run jobs now, and if
+//! not, why ([`Unready`]), plus the free-space check the embedded store makes before its
+//! write probe.
+//!
+//! A probe is a real committed write (each backend upserts this node's row in a small
+//! table), so it fails on what a job's writes would fail on: a database that is away,
+//! read-only, locked by another process or damaged. A full disk does not always fail a
+//! small write (SQLite may rewrite pages its WAL already holds), so the embedded store
+//! also asks the filesystem how much space is left.
+
+use std::path::Path;
+
+/// Below this much free space on the data directory's filesystem, the embedded store
+/// reports the disk full: a job's frames and outputs could not be stored.
+pub const MIN_FREE_BYTES: u64 = 16 << 20;
+
+/// Why the store cannot take and run jobs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UnreadyReason {
+    /// The database does not answer (PostgreSQL away, a lock held by another process).
+    StoreUnavailable,
+    /// No space left for the store's writes.
+    DiskFull,
+    /// The database answers but refuses writes (a read-only file or server).
+    ReadOnly,
+    /// The database reports its file damaged.
+    Corrupt,
+}
+
+impl UnreadyReason {
+    /// The stable code `/readyz` reports.
+    pub fn code(self) -> &'static str {
+        match self {
+            UnreadyReason::StoreUnavailable => "store_unavailable",
+            UnreadyReason::DiskFull => "disk_full",
+            UnreadyReason::ReadOnly => "store_read_only",
+            UnreadyReason::Corrupt => "store_corrupt",
+        }
+    }
+}
+
+/// What a failed probe found.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{detail}")]
+pub struct Unready {
+    pub reason: UnreadyReason,
+    /// For people: what failed, in the store's words.
+    pub detail: String,
+}
+
+impl Unready {
+    pub fn new(reason: UnreadyReason, detail: impl Into<String>) -> Unready {
+        Unready { reason, detail: detail.into() }
+    }
+}
+
+/// `DiskFull` when the filesystem holding `dir` has less than [`MIN_FREE_BYTES`] free for
+/// unprivileged writers; a filesystem that cannot say is not held against the store.
+pub fn check_free_space(dir: &Path) -> Result<(), Unready> {
+    match free_bytes(dir) {
+        Some(free) => enough_space(free, dir),
+        None => Ok(()),
+    }
+}
+
+fn enough_space(free: u64, dir: &Path) -> Result<(), Unready> {
+    if free >= MIN_FREE_BYTES {
+        return Ok(());
+    }
+    Err(Unready::new(
+        UnreadyReason::DiskFull,
+        format!(
+            "{} KiB free on the filesystem of {}; the store needs at least {} MiB to keep jobs' frames and outputs",
+            free >> 10,
+            dir.display(),
+            MIN_FREE_BYTES >> 20
+        ),
+    ))
+}
+
+/// Bytes an unprivileged process may still write on the filesystem holding `dir`.
+#[cfg(unix)]
+fn free_bytes(dir: &Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    let mut stat = std::mem::MaybeUninit::<libc::statvfs>::uninit();
+    // SAFETY: `path` is a NUL-terminated string and `stat` a buffer statvfs fills in.
+    let rc = unsafe { libc::statvfs(path.as_ptr(), stat.as_mut_ptr()) };
+    if rc != 0 {
+        return None;
+    }
+    // SAFETY: statvfs returned 0, so it filled `stat`.
+    let stat = unsafe { stat.assume_init() };
+    #[allow(clippy::unnecessary_cast)] // the field types differ between platforms
+    Some((stat.f_bavail as u64).saturating_mul(stat.f_frsize as u64))
+}
+
+#[cfg(not(unix))]
+fn free_bytes(_dir: &Path) -> Option<u64> {
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn too_little_free_space_is_a_full_disk() {
+        let dir = Path::new("/data");
+        assert_eq!(enough_space(MIN_FREE_BYTES, dir), Ok(()));
+        let full = enough_space(MIN_FREE_BYTES - 1, dir).unwrap_err();
+        assert_eq!(full.reason, UnreadyReason::DiskFull);
+        assert!(full.detail.contains("/data"), "{}", full.detail);
+        assert_eq!(full.reason.code(), "disk_full");
+    }
+
+    #[test]
+    fn the_temporary_directory_reports_its_free_space() {
+        assert!(free_bytes(&std::env::temp_dir()).is_some_and(|b| b > 0));
+    }
+}
