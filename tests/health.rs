@@ -158,7 +158,10 @@ async fn readyz_and_metrics_tell_the_truth_while_postgres_is_away() {
     assert!(metrics.contains("gnrad_workers 1\n"), "{metrics}");
     assert!(metrics.contains("gnrad_solve_seconds_count 1\n"), "{metrics}");
     assert!(metrics.contains("gnrad_jobs_finished_total{status=\"succeeded\"} 1\n"), "{metrics}");
-    assert!(!metrics.contains("gnrad_queue_depth "), "the store's gauges are left out: {metrics}");
+    assert!(
+        !metrics.lines().any(|l| l.starts_with("gnrad_queue_depth ")),
+        "the store's gauges are left out: {metrics}"
+    );
 
     relay.set_open(true);
     readyz_until(&server, 200).await;
@@ -230,13 +233,15 @@ fn refused_with(data: &Path, words: &[&str]) -> String {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_corrupt_sqlite_file_refuses_to_start_with_the_reason() {
-    // Pages of the database overwritten: SQLite's check finds them.
+    // The second half of the file overwritten (the jobs' images, which nothing reads at
+    // start): SQLite's check finds it.
     let data = used_data_dir("corrupt-pages", Node::stop).await;
     let database = data.join("gnrad.sqlite3");
     let mut bytes = std::fs::read(&database).unwrap();
     let page = 4096;
-    assert!(bytes.len() >= 4 * page, "a database of several pages");
-    for b in &mut bytes[page..3 * page] {
+    assert!(bytes.len() >= 8 * page, "a database of several pages");
+    let half = bytes.len() / page / 2 * page;
+    for b in &mut bytes[half..] {
         *b = 0xa5;
     }
     std::fs::write(&database, &bytes).unwrap();

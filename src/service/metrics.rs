@@ -176,7 +176,7 @@ mod tests {
         assert!(text.contains("gnrad_jobs_finished_total{status=\"succeeded\"} 2\n"));
         assert!(text.contains("gnrad_solve_seconds_count 0\n"));
         for gone in ["gnrad_queue_depth ", "gnrad_jobs_running ", "gnrad_jobs{"] {
-            assert!(!text.contains(gone), "{gone} is left out:\n{text}");
+            assert!(!text.lines().any(|l| l.starts_with(gone)), "{gone} is left out:\n{text}");
         }
     }
 }

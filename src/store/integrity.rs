@@ -1,6 +1,11 @@
-//! SQLite's own check of the database file at start (`PRAGMA quick_check`): a damaged
-//! file is refused with what SQLite found and what to do, rather than accepted and left
-//! to fail jobs one by one.
+//! SQLite's own check of the database file at start (`PRAGMA integrity_check`): a
+//! damaged file is refused with what SQLite found and what to do, rather than accepted
+//! and left to fail jobs one by one.
+//!
+//! The check reads every page: about 0.6 s for a store of 1,000 small jobs (150 MB) and
+//! 6 s for 1,000 jobs with twenty 150 KB frames each (4 GB), with the file in the page
+//! cache. `quick_check`, which skips comparing indexes with their tables, took as long:
+//! the time is in reading the pages.
 
 use std::time::{Duration, Instant};
 
@@ -12,12 +17,11 @@ use super::StoreError;
 /// The most problems quoted from the check.
 const QUOTED_PROBLEMS: usize = 3;
 
-/// Checks every page of the database (`quick_check`: the structure of every b-tree and
-/// the records in them, without comparing indexes to their tables). Returns how long it
-/// took.
+/// Checks every page of the database: the structure of every b-tree, the records in
+/// them, and that each index matches its table. Returns how long it took.
 pub fn check(conn: &Connection, data: &DataDir) -> Result<Duration, StoreError> {
     let started = Instant::now();
-    let found = quick_check(conn);
+    let found = integrity_check(conn);
     let problems = match found {
         Ok(rows) if rows.len() == 1 && rows[0] == "ok" => return Ok(started.elapsed()),
         Ok(rows) if rows.is_empty() => vec!["a problem it did not describe".to_string()],
@@ -34,8 +38,8 @@ pub fn check(conn: &Connection, data: &DataDir) -> Result<Duration, StoreError> 
 
 /// The check's rows, as lines of one message (a row may hold several lines, the first
 /// naming the database).
-fn quick_check(conn: &Connection) -> rusqlite::Result<Vec<String>> {
-    let mut stmt = conn.prepare(&format!("PRAGMA quick_check({QUOTED_PROBLEMS})"))?;
+fn integrity_check(conn: &Connection) -> rusqlite::Result<Vec<String>> {
+    let mut stmt = conn.prepare(&format!("PRAGMA integrity_check({QUOTED_PROBLEMS})"))?;
     let rows = stmt.query_map([], |r| r.get::<_, String>(0))?.collect::<rusqlite::Result<Vec<_>>>()?;
     Ok(rows
         .iter()
