@@ -171,6 +171,62 @@ async fn readyz_and_metrics_tell_the_truth_while_postgres_is_away() {
     server.stop().await;
 }
 
+/// Polls `/readyz` until its problem's code is `code`, and returns its detail.
+async fn readyz_until_code(api: &(impl Api + ?Sized), code: &str) -> String {
+    let started = Instant::now();
+    loop {
+        let r = readyz_until(api, 503).await;
+        let retry_after = r.headers().contains_key("retry-after");
+        let problem = json(r).await;
+        if problem["code"] == code {
+            assert!(retry_after, "a Retry-After: {problem}");
+            return problem["detail"].as_str().expect("a detail").to_string();
+        }
+        assert!(started.elapsed() < Duration::from_secs(20), "/readyz never said {code}: {problem}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// Runs each of `sql` on `url`'s database, then closes every other session on it, so the
+/// node's next connection sees what they set.
+fn alter_and_reconnect(url: &str, sql: &[String]) {
+    let db = url.rsplit_once('/').expect("a database URL ends in /DBNAME").1.to_string();
+    let mut admin = postgres::Client::connect(url, postgres::NoTls).expect("the test database answers");
+    for statement in sql {
+        admin.batch_execute(statement).unwrap();
+    }
+    admin
+        .execute(
+            "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = $1 AND pid <> pg_backend_pid()",
+            &[&db],
+        )
+        .unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn readyz_names_a_read_only_postgres_database_and_recovers() {
+    let made = tokio::task::spawn_blocking(|| fresh_database("readyz_read_only_postgres")).await.unwrap();
+    let Some(url) = made else { return };
+    let server = Server::start(Config { workers: 1, database_url: Some(url.clone()), ..Config::default() }).await;
+    assert_eq!(get(&server, "/readyz").await, (200, "ready\n".to_string()));
+    let db = url.rsplit_once('/').unwrap().1.to_string();
+
+    let (u, set) = (url.clone(), [format!("ALTER DATABASE {db} SET default_transaction_read_only = on")]);
+    tokio::task::spawn_blocking(move || alter_and_reconnect(&u, &set)).await.unwrap();
+    let detail = readyz_until_code(&server, "store_read_only").await;
+    assert!(detail.contains("read-only"), "{detail}");
+    assert_alive(&server).await;
+
+    // The admin session starts read-only too, until it says otherwise.
+    let reset = [
+        "SET default_transaction_read_only = off".to_string(),
+        format!("ALTER DATABASE {db} RESET default_transaction_read_only"),
+    ];
+    tokio::task::spawn_blocking(move || alter_and_reconnect(&url, &reset)).await.unwrap();
+    readyz_until(&server, 200).await;
+    server.stop().await;
+}
+
 /// Runs `gnrad serve --data DIR` and returns its exit status and stderr, or panics if it
 /// starts serving instead (after which it would never exit by itself).
 fn serve_refuses(data: &Path) -> (std::process::ExitStatus, String) {

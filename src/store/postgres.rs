@@ -453,28 +453,24 @@ impl Backend for PostgresBackend {
     }
 
     fn probe(&self, node: &str) -> Result<(), Unready> {
-        let mut written = None;
-        let connected = self.with(|c| {
-            let result = c.execute(
+        // A write the server refuses (disk full, read-only) keeps the connection: `with`
+        // drops it only on an error it is handed.
+        let written = self.with(|c| {
+            let upsert = c.execute(
                 "INSERT INTO gnrad_node_probe (node, probed_at) VALUES ($1, clock_timestamp())
                  ON CONFLICT (node) DO UPDATE SET probed_at = EXCLUDED.probed_at",
                 &[&node],
             );
-            // A refused write on a live connection keeps the connection (`with` drops it
-            // only on an error it sees).
-            match result {
-                Ok(_) => Ok(()),
-                Err(e) if e.as_db_error().is_some() && !c.is_closed() => {
-                    written = Some(e);
-                    Ok(())
-                }
+            match upsert {
+                Ok(_) => Ok(Ok(())),
+                Err(e) if e.as_db_error().is_some() => Ok(Err(e)),
                 Err(e) => Err(e.into()),
             }
         });
-        match (connected, written) {
-            (Err(e), _) => Err(Unready::new(UnreadyReason::StoreUnavailable, e.to_string())),
-            (Ok(()), Some(e)) => Err(unready(&e)),
-            (Ok(()), None) => Ok(()),
+        match written {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(refused)) => Err(unready(&refused)),
+            Err(e) => Err(Unready::new(UnreadyReason::StoreUnavailable, e.to_string())),
         }
     }
 }
