@@ -12,6 +12,7 @@ pub mod api;
 pub mod body;
 pub mod connection;
 pub mod events;
+pub mod health;
 pub mod jobs;
 pub mod listener;
 pub mod metrics;
@@ -115,6 +116,8 @@ pub struct Shared {
     pub shutdown: watch::Sender<bool>,
     /// `api/openapi.yaml` converted once, at start.
     pub openapi_json: String,
+    /// The readiness probe's latest answer, for `/readyz`.
+    pub readiness: health::Readiness,
 }
 
 /// Serves on `listener` until `shutdown` completes, then stops everything and returns
@@ -147,6 +150,7 @@ pub async fn serve(
         jobs: jobs.clone(),
         shutdown: shutdown_tx,
         openapi_json: openapi.to_string(),
+        readiness: health::Readiness::default(),
     });
 
     let mut app = api::router(shared.clone()).layer(
