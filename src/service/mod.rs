@@ -257,25 +257,30 @@ pub fn default_node_id(port: u16) -> String {
     format!("{host}:{port}")
 }
 
-/// Completes on SIGINT or SIGTERM.
-pub async fn shutdown_signal() {
-    let interrupt = tokio::signal::ctrl_c();
+/// Completes on SIGINT or SIGTERM. The handlers are installed when this is called, not
+/// when the future is first polled, so a signal that arrives just after start still
+/// shuts down gracefully instead of killing the process.
+pub fn shutdown_signal() -> impl Future<Output = ()> + Send + 'static {
     #[cfg(unix)]
     {
-        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(s) => s,
-            Err(_) => {
-                let _ = interrupt.await;
-                return;
+        use tokio::signal::unix::{signal, SignalKind};
+        let handlers = [signal(SignalKind::terminate()), signal(SignalKind::interrupt())];
+        let mut signals: Vec<_> = handlers
+            .into_iter()
+            .filter_map(|h| h.map_err(|e| tracing::warn!("cannot listen for a shutdown signal: {e}")).ok())
+            .collect();
+        async move {
+            if signals.is_empty() {
+                return std::future::pending().await;
             }
-        };
-        tokio::select! {
-            _ = interrupt => {}
-            _ = term.recv() => {}
+            let waits = signals.iter_mut().map(|s| Box::pin(s.recv()));
+            futures_util::future::select_all(waits).await;
         }
     }
     #[cfg(not(unix))]
     {
-        let _ = interrupt.await;
+        async {
+            let _ = tokio::signal::ctrl_c().await;
+        }
     }
 }

@@ -102,9 +102,7 @@ impl ApiError {
             ApiError::ShuttingDown
             | ApiError::StoreUnavailable(_)
             | ApiError::TooManyConnections
-            | ApiError::NotReady(_) => {
-                StatusCode::SERVICE_UNAVAILABLE
-            }
+            | ApiError::NotReady(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
