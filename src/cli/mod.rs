@@ -11,7 +11,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::gn::LineIndex;
+use crate::gn::{LineIndex, MAX_ERRORS};
 use crate::pipeline::Stopped;
 use crate::scene::{Limits, Scene};
 
@@ -81,8 +81,11 @@ pub fn load_scene(path: &Path, limits: &Limits) -> Result<Scene, LoadError> {
         for e in &errors {
             eprint!("{}", lines.render(&file, e));
         }
-        let n = errors.len();
-        eprintln!("{file}: {n} error{}", if n == 1 { "" } else { "s" });
+        match errors.len() {
+            // The list was cut at MAX_ERRORS, and its last diagnostic says so.
+            n if n > MAX_ERRORS => eprintln!("{file}: more than {MAX_ERRORS} errors"),
+            n => eprintln!("{file}: {n} error{}", if n == 1 { "" } else { "s" }),
+        }
         LoadError::Script
     })
 }

@@ -23,6 +23,14 @@ pub struct ServeArgs {
     /// Largest accepted script, in bytes (413 beyond it).
     #[arg(long, default_value_t = Config::default().max_body, env = "GNRAD_MAX_BODY")]
     pub max_body: usize,
+    /// Bytes a script's `set` variables may hold at once (422 beyond it).
+    /// Default: 2 x --max-body.
+    #[arg(long, env = "GNRAD_MAX_VARIABLE_BYTES")]
+    pub max_variable_bytes: Option<usize>,
+    /// Bytes of a script's words after variable substitution, summed over the script
+    /// (422 beyond it). Default: 4 x --max-body.
+    #[arg(long, env = "GNRAD_MAX_EXPANDED_BYTES")]
+    pub max_expanded_bytes: Option<usize>,
     /// Largest accepted scene, in patches (422 beyond it).
     #[arg(long, default_value_t = Config::default().limits.max_patches, env = "GNRAD_MAX_PATCHES")]
     pub max_patches: u64,
@@ -85,11 +93,19 @@ impl ServeArgs {
             None => None,
         };
         let token = self.token.clone().filter(|t| !t.is_empty());
+        let derived = Limits::for_script_bytes(self.max_body);
+        let limits = Limits {
+            max_patches: self.max_patches,
+            max_script_bytes: self.max_body,
+            max_variable_bytes: self.max_variable_bytes.unwrap_or(derived.max_variable_bytes),
+            max_expanded_bytes: self.max_expanded_bytes.unwrap_or(derived.max_expanded_bytes),
+            ..defaults.limits
+        };
         Ok(Config {
             workers,
             queue_limit: self.queue_limit,
             max_body: self.max_body,
-            limits: Limits { max_patches: self.max_patches, max_script_bytes: self.max_body, ..defaults.limits },
+            limits,
             token,
             cors_origin,
             retain_finished: self.retain_jobs,

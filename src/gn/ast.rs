@@ -16,12 +16,13 @@ pub struct Ast {
     pub decls: Vec<Decl>,
 }
 
+/// A declaration; each is boxed, so a long list of them costs little beyond what they hold.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Decl {
-    Material(MaterialDecl),
-    Model(ModelDecl),
+    Material(Box<MaterialDecl>),
+    Model(Box<ModelDecl>),
     Camera(Box<CameraDecl>),
-    Render(RenderDecl),
+    Render(Box<RenderDecl>),
     /// A command that had a syntax error after its name was read: keeping the name stops
     /// one error cascading into "undefined material" errors wherever it is used.
     Broken {

@@ -1,7 +1,22 @@
 //! Source positions and diagnostics: every error names a line, a column and what was
 //! expected, and renders as `FILE:LINE:COL: error: MESSAGE` with the line and a caret.
+//! What a diagnostic costs is bounded whatever the script: at most [`MAX_ERRORS`] are
+//! kept, words are quoted shortened ([`shown`]), suggestions search a bounded number of
+//! names, and a long source line is rendered as a window around the error.
 
+use std::borrow::Cow;
+use std::cell::OnceCell;
 use std::fmt::Write as _;
+
+/// The most errors reported for one script; checking stops once this many are found,
+/// and one last diagnostic says so.
+pub const MAX_ERRORS: usize = 100;
+
+/// Characters of a word quoted in a message at most; a longer word is cut with `...`.
+const MAX_QUOTED_CHARS: usize = 40;
+
+/// Characters of a source line rendered at most; a longer one is shown as a window.
+const MAX_RENDERED_CHARS: usize = 120;
 
 /// A half-open byte range `start..end` in the script text.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -64,31 +79,40 @@ pub struct LineCol {
     pub column: usize,
 }
 
-/// Maps byte offsets to lines and columns.
+/// Maps byte offsets to lines and columns. The line table is built on first use, so a
+/// parse that reports nothing never builds it.
 pub struct LineIndex<'a> {
     src: &'a str,
     /// Byte offset of the first character of each line.
-    line_starts: Vec<usize>,
+    line_starts: OnceCell<Vec<usize>>,
 }
 
 impl<'a> LineIndex<'a> {
     pub fn new(src: &'a str) -> LineIndex<'a> {
-        let mut line_starts = vec![0];
-        line_starts.extend(src.match_indices('\n').map(|(i, _)| i + 1));
-        LineIndex { src, line_starts }
+        LineIndex { src, line_starts: OnceCell::new() }
+    }
+
+    fn line_starts(&self) -> &[usize] {
+        self.line_starts.get_or_init(|| {
+            let mut starts = vec![0];
+            starts.extend(self.src.match_indices('\n').map(|(i, _)| i + 1));
+            starts
+        })
     }
 
     pub fn line_col(&self, offset: usize) -> LineCol {
         let offset = self.floor_char_boundary(offset.min(self.src.len()));
-        let line = self.line_starts.partition_point(|&s| s <= offset) - 1;
-        let column = self.src[self.line_starts[line]..offset].chars().count() + 1;
+        let starts = self.line_starts();
+        let line = starts.partition_point(|&s| s <= offset) - 1;
+        let column = self.src[starts[line]..offset].chars().count() + 1;
         LineCol { line: line + 1, column }
     }
 
     /// The text of 1-based line `line`, without its line ending.
     pub fn line_text(&self, line: usize) -> &'a str {
-        let start = self.line_starts[line - 1];
-        let end = self.line_starts.get(line).map_or(self.src.len(), |&e| e - 1);
+        let starts = self.line_starts();
+        let start = starts[line - 1];
+        let end = starts.get(line).map_or(self.src.len(), |&e| e - 1);
         self.src[start..end].trim_end_matches('\r')
     }
 
@@ -100,7 +124,8 @@ impl<'a> LineIndex<'a> {
     }
 
     /// Renders one diagnostic as `FILE:LINE:COL: error: MESSAGE`, the source line, a caret
-    /// line under the offending word, and the help if any.
+    /// line under the offending word, and the help if any. A line longer than
+    /// `MAX_RENDERED_CHARS` is shown as a window around the error, cut with `...`.
     pub fn render(&self, file: &str, d: &Diagnostic) -> String {
         let at = self.line_col(d.span.start);
         let mut out = format!("{file}:{}:{}: error: {}\n", at.line, at.column, d.message);
@@ -109,10 +134,13 @@ impl<'a> LineIndex<'a> {
         // The caret covers the span's part on its first line, at least one character.
         let end = self.line_col(d.span.end.max(d.span.start));
         let width = if end.line == at.line { end.column.saturating_sub(at.column).max(1) } else { 1 };
-        let pad: String = text.chars().take(at.column - 1).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
+        let (shown, before, cut) = window(text, at.column - 1);
+        let (lead, lead_pad) = if cut { ("...", "   ") } else { ("", "") };
+        let pad: String = shown.chars().take(before).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
+        let width = width.min(MAX_RENDERED_CHARS.saturating_sub(before)).max(1);
         let _ = writeln!(out, "{:gutter$} |", "");
-        let _ = writeln!(out, "{} | {}", at.line, text);
-        let _ = writeln!(out, "{:gutter$} | {pad}{}", "", "^".repeat(width));
+        let _ = writeln!(out, "{} | {lead}{shown}", at.line);
+        let _ = writeln!(out, "{:gutter$} | {lead_pad}{pad}{}", "", "^".repeat(width));
         if let Some(help) = &d.help {
             let _ = writeln!(out, "{:gutter$} = help: {help}", "");
         }
@@ -120,15 +148,87 @@ impl<'a> LineIndex<'a> {
     }
 }
 
-/// The known name nearest to `word`, if it is close enough to be a plausible typo.
+/// The part of a source line rendered for an error at character `column` (0-based):
+/// the text shown, the characters of it before the error, and whether its start was cut.
+fn window(text: &str, column: usize) -> (Cow<'_, str>, usize, bool) {
+    let count = text.chars().count();
+    if count <= MAX_RENDERED_CHARS {
+        return (Cow::Borrowed(text), column, false);
+    }
+    let start = column.saturating_sub(MAX_RENDERED_CHARS / 3);
+    let mut shown: String = text.chars().skip(start).take(MAX_RENDERED_CHARS).collect();
+    if start + MAX_RENDERED_CHARS < count {
+        shown.push_str("...");
+    }
+    (Cow::Owned(shown), column - start, start > 0)
+}
+
+/// `text` for quoting in a message: itself, or its first characters and `...` when it is
+/// longer than `MAX_QUOTED_CHARS`, so a message stays short whatever word it names.
+pub fn shown(text: &str) -> Cow<'_, str> {
+    match text.char_indices().nth(MAX_QUOTED_CHARS) {
+        None => Cow::Borrowed(text),
+        Some((cut, _)) => Cow::Owned(format!("{}... ({} bytes)", &text[..cut], text.len())),
+    }
+}
+
+/// Words longer than this get no suggestion: typos are of names people type.
+const MAX_SUGGESTED_CHARS: usize = 64;
+
+/// Edit-distance cells one suggestion may compute at most, so a suggestion over many
+/// long names costs a bounded time.
+const SUGGESTION_CELLS: usize = 1 << 18;
+
+/// The known name nearest to `word`, if it is close enough to be a plausible typo. The
+/// search is bounded: no suggestion for long words, candidates whose length alone puts
+/// them too far are skipped, and the search stops after `SUGGESTION_CELLS` cells.
 pub fn nearest<'n>(word: &str, known: &[&'n str]) -> Option<&'n str> {
+    if word.len() > MAX_SUGGESTED_CHARS {
+        return None;
+    }
     let word = word.to_ascii_lowercase();
-    known
-        .iter()
-        .map(|k| (edit_distance(&word, k), *k))
-        .filter(|(d, k)| *d <= (k.len() / 3).max(1) + 1)
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, k)| k)
+    let mut cells = 0usize;
+    let mut best: Option<(usize, &'n str)> = None;
+    for k in known {
+        let allowed = (k.len() / 3).max(1) + 1;
+        if k.len().abs_diff(word.len()) > allowed {
+            continue;
+        }
+        cells += word.len() * k.len();
+        if cells > SUGGESTION_CELLS {
+            break;
+        }
+        let d = edit_distance(&word, k);
+        if d <= allowed && best.is_none_or(|(b, _)| d < b) {
+            best = Some((d, k));
+        }
+    }
+    best.map(|(_, k)| k)
+}
+
+/// At most `max` names, each quoted in backticks, joined with commas, with how many more
+/// there are: "`a`, `b` and 3 more".
+pub fn list_names<'a>(names: impl ExactSizeIterator<Item = &'a str>, max: usize) -> String {
+    let total = names.len();
+    let listed: Vec<String> = names.take(max).map(|n| format!("`{}`", shown(n))).collect();
+    match total - listed.len() {
+        0 => listed.join(", "),
+        more => format!("{} and {more} more", listed.join(", ")),
+    }
+}
+
+/// Sorts `errors` into script order, drops repeats and keeps the first [`MAX_ERRORS`].
+/// When errors were dropped, or `stopped_at` says checking stopped early, one last
+/// diagnostic says so (at `stopped_at`, or at the first error dropped).
+pub fn cap_errors(errors: &mut Vec<Diagnostic>, stopped_at: Option<usize>) {
+    errors.sort_by_key(|d| d.span.start);
+    errors.dedup();
+    let Some(at) = errors.get(MAX_ERRORS).map(|d| d.span.start).or(stopped_at) else { return };
+    errors.truncate(MAX_ERRORS);
+    errors.push(
+        Diagnostic::new(Span::new(at, at), format!("too many errors: checking stopped after {MAX_ERRORS}"))
+            .with_help("fix these and check the script again"),
+    );
 }
 
 /// Levenshtein distance over characters.

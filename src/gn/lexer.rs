@@ -4,8 +4,11 @@
 //! split on blanks, `{...}` groups words (nesting, no substitution), `"..."` is a string,
 //! and `#` starts a comment where a command could start. Substitution (`$NAME`) is not
 //! done here: it depends on `set` commands run in order, so the parser does it.
+//!
+//! The lexer hands out one command at a time ([`Lexer::next_command`]), so what it holds
+//! is one command's words, not the whole script's.
 
-use super::diag::{Diagnostic, Span};
+use super::diag::{Diagnostic, Span, MAX_ERRORS};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WordKind {
@@ -26,29 +29,67 @@ pub struct RawWord {
     pub body: Span,
 }
 
+/// Words a command keeps at most: no command takes more than about 40, and the words
+/// past this are not kept, so one long command cannot fill memory with word records.
+pub const MAX_WORDS: usize = 256;
+
 /// A command as written: one or more words.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RawCommand {
+    /// The first [`MAX_WORDS`] words.
     pub words: Vec<RawWord>,
     /// From the first word's start to the last word's end.
     pub span: Span,
+    /// The first word past [`MAX_WORDS`], if the command has more.
+    pub extra_word: Option<Span>,
 }
 
 /// Splits `src` into commands. Lexing goes on after a recoverable error; an unclosed
 /// brace or quote ends it, since everything after it belongs to the open word.
 pub fn lex(src: &str) -> (Vec<RawCommand>, Vec<Diagnostic>) {
-    let mut lexer = Lexer { src: src.as_bytes(), pos: 0, errors: Vec::new() };
-    let commands = lexer.commands();
+    let mut lexer = Lexer::new(src);
+    let commands = std::iter::from_fn(|| lexer.next_command()).collect();
     (commands, lexer.errors)
 }
 
-struct Lexer<'a> {
+/// Commands one at a time, and the lexical errors found so far.
+pub struct Lexer<'a> {
     src: &'a [u8],
     pos: usize,
-    errors: Vec<Diagnostic>,
+    /// Errors found so far, in script order.
+    pub errors: Vec<Diagnostic>,
 }
 
-impl Lexer<'_> {
+impl<'a> Lexer<'a> {
+    pub fn new(src: &'a str) -> Lexer<'a> {
+        Lexer { src: src.as_bytes(), pos: 0, errors: Vec::new() }
+    }
+
+    /// Records an error: the first [`MAX_ERRORS`] are kept (the parser stops there).
+    fn error(&mut self, d: Diagnostic) {
+        if self.errors.len() < MAX_ERRORS {
+            self.errors.push(d);
+        }
+    }
+
+    /// The next command, or `None` at the end of the script or after an unclosed word.
+    pub fn next_command(&mut self) -> Option<RawCommand> {
+        loop {
+            // Between commands: blanks, empty lines and `;` separators.
+            loop {
+                self.skip_blanks();
+                match self.peek() {
+                    Some(b'\n' | b';') => self.pos += 1,
+                    _ => break,
+                }
+            }
+            match self.peek() {
+                None => return None,
+                Some(b'#') => self.skip_comment(),
+                Some(_) => return self.command(),
+            }
+        }
+    }
     fn peek(&self) -> Option<u8> {
         self.src.get(self.pos).copied()
     }
@@ -73,28 +114,6 @@ impl Lexer<'_> {
         }
     }
 
-    fn commands(&mut self) -> Vec<RawCommand> {
-        let mut commands = Vec::new();
-        loop {
-            // Between commands: blanks, empty lines and `;` separators.
-            loop {
-                self.skip_blanks();
-                match self.peek() {
-                    Some(b'\n' | b';') => self.pos += 1,
-                    _ => break,
-                }
-            }
-            match self.peek() {
-                None => return commands,
-                Some(b'#') => self.skip_comment(),
-                Some(_) => match self.command() {
-                    Some(cmd) => commands.push(cmd),
-                    None => return commands,
-                },
-            }
-        }
-    }
-
     /// A comment runs to the end of the line; a trailing `\` continues it, as in Tcl.
     fn skip_comment(&mut self) {
         while let Some(c) = self.peek() {
@@ -112,18 +131,28 @@ impl Lexer<'_> {
     /// One command. `None` when an unclosed word ended the script.
     fn command(&mut self) -> Option<RawCommand> {
         let mut words: Vec<RawWord> = Vec::new();
+        let mut extra_word = None;
+        let mut last = None;
         loop {
             self.skip_blanks();
             match self.peek() {
                 None | Some(b'\n' | b';') => break,
-                Some(_) => words.push(self.word()?),
+                Some(_) => {
+                    let word = self.word()?;
+                    last = Some(word.span);
+                    if words.len() < MAX_WORDS {
+                        words.push(word);
+                    } else if extra_word.is_none() {
+                        extra_word = Some(word.span);
+                    }
+                }
             }
         }
-        let span = match (words.first(), words.last()) {
-            (Some(first), Some(last)) => first.span.to(last.span),
+        let span = match (words.first(), last) {
+            (Some(first), Some(last)) => first.span.to(last),
             _ => Span::new(self.pos, self.pos),
         };
-        Some(RawCommand { words, span })
+        Some(RawCommand { words, span, extra_word })
     }
 
     fn word(&mut self) -> Option<RawWord> {
@@ -145,7 +174,7 @@ impl Lexer<'_> {
                 loop {
                     match self.peek() {
                         None => {
-                            self.errors.push(
+                            self.error(
                                 Diagnostic::new(
                                     Span::new(start, start + 1),
                                     "unclosed `\"`: the string runs to the end of the script",
@@ -206,7 +235,7 @@ impl Lexer<'_> {
             }
             i += 1;
         }
-        self.errors.push(
+        self.error(
             Diagnostic::new(Span::new(open, open + 1), "unclosed `{`: the braces are unbalanced")
                 .with_help("add the matching `}`"),
         );
@@ -224,7 +253,7 @@ impl Lexer<'_> {
                 while !matches!(self.peek(), None | Some(b' ' | b'\t' | b'\r' | b'\n' | b';')) {
                     self.pos += 1;
                 }
-                self.errors.push(
+                self.error(
                     Diagnostic::new(Span::new(extra, self.pos), format!("extra characters after {what}"))
                         .with_help("separate words with a space"),
                 );

@@ -5,6 +5,7 @@
 //! mean (ranges, references, geometry) is checked by `scene`.
 
 pub mod ast;
+pub mod budget;
 pub mod diag;
 pub mod lexer;
 pub mod parser;
@@ -12,4 +13,6 @@ pub mod words;
 
 pub use ast::Ast;
 pub use diag::{Diagnostic, LimitExceeded, LineCol, LineIndex, Span};
-pub use parser::parse;
+pub use budget::ParseLimits;
+pub use diag::MAX_ERRORS;
+pub use parser::{parse, parse_cancellable, Parsed};

@@ -1,12 +1,13 @@
 //! Commands to declarations: runs `set`, substitutes variables, reads each command's
 //! positional words and options (data-driven, from the tables below).
 
-use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::ast::*;
-use super::diag::{nearest, Diagnostic, LineIndex, Span};
-use super::lexer::{lex, RawCommand};
-use super::words::{expand, Word};
+use super::budget::{Expanded, ParseLimits, Variables};
+use super::diag::{list_names, nearest, shown, Diagnostic, LineIndex, Span, MAX_ERRORS};
+use super::lexer::{Lexer, RawCommand, MAX_WORDS};
+use super::words::{expand, list_len, Word};
 
 /// The commands a script may use.
 pub const COMMANDS: &[&str] = &["set", "gn_material", "gn_model", "gn_camera", "gn_render"];
@@ -70,32 +71,79 @@ const RENDER_OPTIONS: &[OptSpec] = &[
     opt("overshoot", Kind::Number, "a factor from 1 to 1.9"),
 ];
 
-/// Parses a whole script: the declarations that parsed, and every error found, in script
-/// order (none if the script is well-formed).
-pub fn parse(src: &str, max_word_bytes: usize) -> (Ast, Vec<Diagnostic>) {
-    let (commands, mut errors) = lex(src);
-    let mut parser = Parser { src, lines: LineIndex::new(src), vars: HashMap::new(), max_word_bytes };
+/// A parse: the declarations that parsed, and the errors found.
+#[derive(Debug)]
+pub struct Parsed {
+    pub ast: Ast,
+    /// Every error found, in script order (none if the script is well-formed).
+    pub errors: Vec<Diagnostic>,
+    /// The command where reading stopped, when [`MAX_ERRORS`] errors were found before
+    /// the end.
+    pub stopped_at: Option<usize>,
+}
+
+/// Parses a whole script. Reading stops at a configured limit (its error says which) or
+/// after [`MAX_ERRORS`] errors.
+pub fn parse(src: &str, limits: &ParseLimits) -> Parsed {
+    run(src, limits, None).0
+}
+
+/// [`parse`], checking `cancel` before each command: `None` once it is set.
+pub fn parse_cancellable(src: &str, limits: &ParseLimits, cancel: &AtomicBool) -> Option<Parsed> {
+    let (parsed, cancelled) = run(src, limits, Some(cancel));
+    (!cancelled).then_some(parsed)
+}
+
+/// The parse, and whether `cancel` stopped it.
+fn run(src: &str, limits: &ParseLimits, cancel: Option<&AtomicBool>) -> (Parsed, bool) {
+    let mut lexer = Lexer::new(src);
+    let mut parser = Parser {
+        src,
+        lines: LineIndex::new(src),
+        vars: Variables::new(limits.max_variable_bytes),
+        expanded: Expanded::new(limits.max_expanded_bytes),
+        max_word_bytes: limits.max_word_bytes,
+    };
     let mut decls = Vec::new();
-    for cmd in &commands {
-        match parser.command(cmd) {
+    let mut errors = Vec::new();
+    let mut stopped_at = None;
+    let mut cancelled = false;
+    while let Some(cmd) = lexer.next_command() {
+        if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            cancelled = true;
+            break;
+        }
+        match parser.command(&cmd) {
             Ok(Some(decl)) => decls.push(decl),
             Ok(None) => {}
             Err(failed) => {
                 let (d, broken) = *failed;
+                let limit = d.limit.is_some();
                 errors.push(d);
                 decls.extend(broken.map(|(command, name)| Decl::Broken { command, name }));
+                if limit {
+                    break;
+                }
             }
         }
+        if errors.len() + lexer.errors.len() >= MAX_ERRORS {
+            // Checking stops before the next command, if there is one.
+            stopped_at = lexer.next_command().map(|next| next.span.start);
+            break;
+        }
     }
+    errors.append(&mut lexer.errors);
     errors.sort_by_key(|d| d.span.start);
-    (Ast { decls }, errors)
+    (Parsed { ast: Ast { decls }, errors, stopped_at }, cancelled)
 }
 
 struct Parser<'s> {
     src: &'s str,
     lines: LineIndex<'s>,
     /// Variables defined so far by `set`.
-    vars: HashMap<String, String>,
+    vars: Variables,
+    /// Bytes of the words expanded so far.
+    expanded: Expanded,
     max_word_bytes: usize,
 }
 
@@ -104,31 +152,39 @@ type CommandResult = Result<Option<Decl>, Box<(Diagnostic, Option<(&'static str,
 
 impl Parser<'_> {
     fn command(&mut self, cmd: &RawCommand) -> CommandResult {
+        let fail = |d| Box::new((d, None));
+        if let Some(extra) = cmd.extra_word {
+            return Err(fail(Diagnostic::new(extra, format!("a command has at most {MAX_WORDS} words"))));
+        }
+        // The command's first word: where a limit error points.
+        let at = cmd.words[0].span;
         let mut words = Vec::with_capacity(cmd.words.len());
         for raw in &cmd.words {
-            words.push(expand(self.src, raw, &self.vars, self.max_word_bytes).map_err(|d| Box::new((d, None)))?);
+            let word = expand(self.src, raw, self.vars.values(), self.max_word_bytes).map_err(fail)?;
+            self.expanded.add(word.text.len(), at).map_err(fail)?;
+            words.push(word);
         }
         let end = Span::new(cmd.span.end, cmd.span.end);
         let head = &words[0];
         let command: &'static str = match COMMANDS.iter().find(|c| **c == head.text) {
             Some(c) => c,
             None => {
-                let mut d = Diagnostic::new(head.span, format!("unknown command `{}`", head.text));
+                let mut d = Diagnostic::new(head.span, format!("unknown command `{}`", shown(&head.text)));
                 d = match nearest(&head.text, COMMANDS) {
                     Some(c) => d.with_help(format!("did you mean `{c}`?")),
-                    None => d.with_help(format!("the commands are {}", list_names(COMMANDS.iter().copied()))),
+                    None => d.with_help(format!("the commands are {}", list_names(COMMANDS.iter().copied(), 10))),
                 };
-                return Err(Box::new((d, None)));
+                return Err(fail(d));
             }
         };
         let mut args = Args { words: &words[1..], pos: 0, end, command, lines: &self.lines };
         if command == "set" {
-            let (name, value) = set_args(&mut args).map_err(|d| Box::new((d, None)))?;
-            self.vars.insert(name, value);
+            let (name, value) = set_args(&mut args).map_err(fail)?;
+            self.vars.set(name, value, at).map_err(fail)?;
             return Ok(None);
         }
         let what = if command == "gn_render" { "a camera name" } else { "a name" };
-        let name = args.positional(what).map_err(|d| Box::new((d, None)))?;
+        let name = args.positional(what).map_err(fail)?;
         let name = Spanned { value: name.text.clone(), span: name.span };
         let broken = |d| Box::new((d, Some((command, name.value.clone()))));
         declaration(&mut args, command, cmd.span, name.clone()).map(Some).map_err(broken)
@@ -141,7 +197,7 @@ fn set_args(args: &mut Args) -> ArgResult<(String, String)> {
     let value = args.positional("a value")?;
     args.finish()?;
     if name.text.is_empty() || !name.text.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-        let d = Diagnostic::new(name.span, format!("`{}` is not a variable name", name.text))
+        let d = Diagnostic::new(name.span, format!("`{}` is not a variable name", shown(&name.text)))
             .with_help("use letters, digits and `_`");
         return Err(d);
     }
@@ -154,19 +210,19 @@ fn declaration(args: &mut Args, command: &str, span: Span, name: Spanned<String>
         "gn_material" => {
             args.keyword("radiosity", "lighting model")?;
             let mut o = args.options(MATERIAL_OPTIONS)?;
-            Decl::Material(MaterialDecl {
+            Decl::Material(Box::new(MaterialDecl {
                 span,
                 name,
                 reflect: o.vec3("reflect"),
                 emission: o.vec3("emission"),
                 shade: o.name("shade"),
-            })
+            }))
         }
         "gn_model" => {
             args.keyword("recsurface", "geometry")?;
             let points = args.points()?;
             let mut o = args.options(MODEL_OPTIONS)?;
-            Decl::Model(ModelDecl {
+            Decl::Model(Box::new(ModelDecl {
                 span,
                 name,
                 points,
@@ -174,7 +230,7 @@ fn declaration(args: &mut Args, command: &str, span: Span, name: Spanned<String>
                 elements: o.pair("elements"),
                 receivers: o.name("receivers"),
                 material: o.name("material"),
-            })
+            }))
         }
         "gn_camera" => {
             let mut o = args.options(CAMERA_OPTIONS)?;
@@ -197,23 +253,19 @@ fn declaration(args: &mut Args, command: &str, span: Span, name: Spanned<String>
         }
         _ => {
             let mut o = args.options(RENDER_OPTIONS)?;
-            Decl::Render(RenderDecl {
+            Decl::Render(Box::new(RenderDecl {
                 span,
                 camera: name,
                 threshold: o.number("threshold"),
                 maxshots: o.count("maxshots"),
                 overshoot: o.number("overshoot"),
-            })
+            }))
         }
     })
 }
 
 fn err<T>(span: Span, message: impl Into<String>) -> Result<T, Diagnostic> {
     Err(Diagnostic::new(span, message))
-}
-
-fn list_names<'a>(names: impl Iterator<Item = &'a str>) -> String {
-    names.map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
 }
 
 /// The words after a command's name, read left to right.
@@ -250,7 +302,7 @@ impl<'w> Args<'w> {
         if w.text == keyword {
             return Ok(());
         }
-        let d = Diagnostic::new(w.span, format!("unknown {what} `{}`: gnrad supports `{keyword}`", w.text))
+        let d = Diagnostic::new(w.span, format!("unknown {what} `{}`: gnrad supports `{keyword}`", shown(&w.text)))
             .with_help(format!("write `{} NAME {keyword} ...`", self.command));
         Err(d)
     }
@@ -260,7 +312,7 @@ impl<'w> Args<'w> {
             None => Ok(()),
             Some(w) => Err(Diagnostic::new(
                 w.span,
-                format!("unexpected word `{}`: `{}` takes no more arguments", w.text, self.command),
+                format!("unexpected word `{}`: `{}` takes no more arguments", shown(&w.text), self.command),
             )),
         }
     }
@@ -271,11 +323,11 @@ impl<'w> Args<'w> {
         while let Some(w) = self.next() {
             let name = w.text.strip_prefix('-').unwrap_or(&w.text);
             let Some(spec) = specs.iter().find(|s| s.name == name) else {
-                let known = specs.iter().map(|s| s.name);
-                let mut d = Diagnostic::new(w.span, format!("unknown option `{}` for `{}`", w.text, self.command));
-                d = match nearest(name, &specs.iter().map(|s| s.name).collect::<Vec<_>>()) {
+                let known: Vec<&str> = specs.iter().map(|s| s.name).collect();
+                let mut d = Diagnostic::new(w.span, format!("unknown option `{}` for `{}`", shown(&w.text), self.command));
+                d = match nearest(name, &known) {
                     Some(k) => d.with_help(format!("did you mean `{k}`?")),
-                    None => d.with_help(format!("the options are {}", list_names(known))),
+                    None => d.with_help(format!("the options are {}", list_names(known.iter().copied(), 20))),
                 };
                 return Err(d);
             };
@@ -345,7 +397,7 @@ impl<'w> Args<'w> {
         if items.len() != 1 {
             let d = Diagnostic::new(
                 first.span,
-                format!("{what} expects {N} numbers ({shape}), found a list of {}", items.len()),
+                format!("{what} expects {N} numbers ({shape}), found a list of {}", list_len(&items)),
             );
             return Err(d);
         }
@@ -394,7 +446,7 @@ impl<'w> Args<'w> {
                 if coords.len() != 3 {
                     let d = Diagnostic::new(
                         item.span,
-                        format!("a point has 3 coordinates (X Y Z), found {}", coords.len()),
+                        format!("a point has 3 coordinates (X Y Z), found {}", list_len(&coords)),
                     );
                     return Err(d);
                 }
@@ -415,31 +467,33 @@ impl<'w> Args<'w> {
 /// A finite number, in Tcl's notation.
 fn number(w: &Word) -> Result<f64, Diagnostic> {
     let t = w.text.trim();
+    let q = shown(t);
     let lower = t.to_ascii_lowercase();
     let digits = lower.trim_start_matches(['+', '-']);
     if matches!(digits, "inf" | "infinity" | "nan") {
-        return err(w.span, format!("`{t}` is not a finite number"));
+        return err(w.span, format!("`{q}` is not a finite number"));
     }
     match t.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
-        Ok(_) => err(w.span, format!("`{t}` is not a finite number (too large)")),
-        Err(_) => err(w.span, format!("expected a number, found `{t}`")),
+        Ok(_) => err(w.span, format!("`{q}` is not a finite number (too large)")),
+        Err(_) => err(w.span, format!("expected a number, found `{q}`")),
     }
 }
 
 /// A whole number >= 0.
 fn count(w: &Word) -> Result<u64, Diagnostic> {
     let t = w.text.trim();
+    let q = shown(t);
     if let Ok(v) = t.trim_start_matches('+').parse::<u64>() {
         return Ok(v);
     }
     if !t.is_empty() && t.trim_start_matches(['+', '-']).bytes().all(|b| b.is_ascii_digit()) {
         if t.starts_with('-') {
-            return err(w.span, format!("expected a whole number >= 0, found `{t}`"));
+            return err(w.span, format!("expected a whole number >= 0, found `{q}`"));
         }
-        return err(w.span, format!("`{t}` is too large"));
+        return err(w.span, format!("`{q}` is too large"));
     }
-    err(w.span, format!("expected a whole number, found `{t}`"))
+    err(w.span, format!("expected a whole number, found `{q}`"))
 }
 
 /// The options a command was given, taken out by the builder of its declaration.

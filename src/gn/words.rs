@@ -2,7 +2,7 @@
 
 use std::collections::HashMap;
 
-use super::diag::{nearest, Diagnostic, Span};
+use super::diag::{nearest, shown, Diagnostic, Span};
 use super::lexer::{RawWord, WordKind};
 
 /// A word's value after substitution, with where it came from.
@@ -16,14 +16,31 @@ pub struct Word {
     origin: Option<usize>,
 }
 
+/// Elements a list is split into at most, plus one to tell that there are more: no value
+/// is a list of more than 3, and a long list is not copied element by element.
+pub const MAX_LIST_ITEMS: usize = 16;
+
+/// A list's length for a message: the number, or "more than 16" for a list cut short.
+pub fn list_len(items: &[Word]) -> String {
+    if items.len() > MAX_LIST_ITEMS {
+        format!("more than {MAX_LIST_ITEMS}")
+    } else {
+        items.len().to_string()
+    }
+}
+
 impl Word {
     /// Splits the word as a Tcl list: elements separated by blanks or newlines, each a
-    /// bare word, a `{...}` group or a `"..."` string.
+    /// bare word, a `{...}` group or a `"..."` string. Splitting stops after
+    /// `MAX_LIST_ITEMS + 1` elements.
     pub fn list(&self) -> Result<Vec<Word>, Diagnostic> {
         let b = self.text.as_bytes();
         let mut items = Vec::new();
         let mut i = 0;
         loop {
+            if items.len() > MAX_LIST_ITEMS {
+                return Ok(items);
+            }
             while i < b.len() && (b[i].is_ascii_whitespace() || (b[i] == b'\\' && b.get(i + 1) == Some(&b'\n'))) {
                 i += if b[i] == b'\\' { 2 } else { 1 };
             }
@@ -149,10 +166,10 @@ pub fn expand(src: &str, raw: &RawWord, vars: &HashMap<String, String>, max_len:
                     Some(value) => text.push_str(value),
                     None => {
                         let known: Vec<&str> = vars.keys().map(String::as_str).collect();
-                        let mut d = Diagnostic::new(span, format!("undefined variable `{name}`"));
+                        let mut d = Diagnostic::new(span, format!("undefined variable `{}`", shown(name)));
                         d = match nearest(name, &known) {
                             Some(k) => d.with_help(format!("did you mean `${k}`?")),
-                            None => d.with_help(format!("define it first with `set {name} VALUE`")),
+                            None => d.with_help(format!("define it first with `set {} VALUE`", shown(name))),
                         };
                         return Err(d);
                     }
@@ -223,6 +240,15 @@ mod tests {
         let items = w.list().unwrap();
         assert_eq!(items.iter().map(|i| i.text.as_str()).collect::<Vec<_>>(), ["0.5", "0.25", "1"]);
         assert_eq!(items[2].span, Span::new(2, 4));
+    }
+
+    #[test]
+    fn a_long_list_is_split_only_past_the_most_any_value_takes() {
+        let long = vec!["1"; 100_000].join(" ");
+        let w = Word { text: long, span: Span::new(0, 1), origin: None };
+        let items = w.list().unwrap();
+        assert_eq!(items.len(), MAX_LIST_ITEMS + 1);
+        assert_eq!(list_len(&items), format!("more than {MAX_LIST_ITEMS}"));
     }
 
     #[test]

@@ -2,7 +2,10 @@
 //! been checked (ranges, references, geometry, limits), so later layers never see raw
 //! words and never need to report a script error.
 
+mod numbers;
 mod validate;
+
+use std::sync::atomic::AtomicBool;
 
 use glam::DVec3;
 
@@ -11,11 +14,18 @@ use crate::gn::{self, Diagnostic, Span};
 pub use validate::validate;
 
 /// Explicit, configurable bounds on what a script may ask for. They are checked before
-/// anything is allocated for the scene, so a hostile script is refused cheaply.
+/// anything is allocated for the scene, so a hostile script is refused cheaply; the
+/// memory a parse holds is bounded by the three byte limits.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Limits {
     /// Script size in bytes (also bounds any word after variable substitution).
     pub max_script_bytes: usize,
+    /// Bytes held by all `set` variables at once: names, values and 64 bytes of
+    /// bookkeeping each (a redefinition replaces the old value).
+    pub max_variable_bytes: usize,
+    /// Bytes of all words after substitution, summed over the whole script: bounds what
+    /// a parse produces, and its time.
+    pub max_expanded_bytes: usize,
     pub max_surfaces: usize,
     /// Total elements over all surfaces (a patch without `elements` is one element):
     /// bounds the solver's memory and time per shot.
@@ -26,10 +36,39 @@ pub struct Limits {
     pub max_samples: u32,
 }
 
+impl Limits {
+    /// `max_variable_bytes` by default: this many times `max_script_bytes`.
+    pub const VARIABLE_BYTES_PER_SCRIPT_BYTE: usize = 2;
+    /// `max_expanded_bytes` by default: this many times `max_script_bytes`.
+    pub const EXPANDED_BYTES_PER_SCRIPT_BYTE: usize = 4;
+
+    /// The default limits for scripts of up to `max_script_bytes`, with the variable and
+    /// expansion limits derived from it.
+    pub fn for_script_bytes(max_script_bytes: usize) -> Limits {
+        Limits {
+            max_script_bytes,
+            max_variable_bytes: max_script_bytes.saturating_mul(Limits::VARIABLE_BYTES_PER_SCRIPT_BYTE),
+            max_expanded_bytes: max_script_bytes.saturating_mul(Limits::EXPANDED_BYTES_PER_SCRIPT_BYTE),
+            ..Limits::default()
+        }
+    }
+
+    fn parse_limits(&self) -> gn::ParseLimits {
+        gn::ParseLimits {
+            max_word_bytes: self.max_script_bytes,
+            max_variable_bytes: self.max_variable_bytes,
+            max_expanded_bytes: self.max_expanded_bytes,
+        }
+    }
+}
+
 impl Default for Limits {
     fn default() -> Limits {
+        let max_script_bytes = 1 << 20;
         Limits {
-            max_script_bytes: 1 << 20,
+            max_script_bytes,
+            max_variable_bytes: max_script_bytes * Limits::VARIABLE_BYTES_PER_SCRIPT_BYTE,
+            max_expanded_bytes: max_script_bytes * Limits::EXPANDED_BYTES_PER_SCRIPT_BYTE,
             max_surfaces: 20_000,
             max_patches: 1_000_000,
             max_pixels: 4096 * 4096,
@@ -143,28 +182,38 @@ impl SolveSettings {
 }
 
 impl Scene {
-    /// Parses and validates a script. All errors found are returned, in script order.
+    /// Parses and validates a script. The errors found are returned in script order: all
+    /// of them, up to [`gn::MAX_ERRORS`] (then a last one says checking stopped).
     pub fn from_script(src: &str, limits: &Limits) -> Result<Scene, Vec<Diagnostic>> {
-        if src.len() > limits.max_script_bytes {
-            let span = Span::new(limits.max_script_bytes, limits.max_script_bytes);
-            return Err(vec![Diagnostic::new(
-                span,
-                format!("the script is {} bytes, over the limit of {} bytes", src.len(), limits.max_script_bytes),
-            )
-            .with_limit("max_script_bytes", limits.max_script_bytes as u64)]);
+        check_size(src, limits)?;
+        Scene::validated(src, limits, gn::parse(src, &limits.parse_limits()))
+    }
+
+    /// [`Scene::from_script`], stopping once `cancel` is set (the parse checks it before
+    /// each command): `None` when it was.
+    pub fn from_script_cancellable(
+        src: &str,
+        limits: &Limits,
+        cancel: &AtomicBool,
+    ) -> Option<Result<Scene, Vec<Diagnostic>>> {
+        if let Err(errors) = check_size(src, limits) {
+            return Some(Err(errors));
         }
-        let (ast, mut errors) = gn::parse(src, limits.max_script_bytes);
+        let parsed = gn::parse_cancellable(src, &limits.parse_limits(), cancel)?;
+        Some(Scene::validated(src, limits, parsed))
+    }
+
+    /// The scene of a parsed script, or its errors (parse and validation, capped).
+    fn validated(src: &str, limits: &Limits, parsed: gn::Parsed) -> Result<Scene, Vec<Diagnostic>> {
+        let gn::Parsed { ast, mut errors, stopped_at } = parsed;
         let syntax_ok = errors.is_empty();
         match validate(&ast, src, limits, syntax_ok) {
-            Ok(scene) if syntax_ok => Ok(scene),
-            Ok(_) => Err(errors),
-            Err(more) => {
-                errors.extend(more);
-                errors.sort_by_key(|d| d.span.start);
-                errors.dedup();
-                Err(errors)
-            }
+            Ok(scene) if syntax_ok => return Ok(scene),
+            Ok(_) => {}
+            Err(more) => errors.extend(more),
         }
+        gn::diag::cap_errors(&mut errors, stopped_at);
+        Err(errors)
     }
 
     /// Total patches over all surfaces.
@@ -181,4 +230,17 @@ impl Scene {
     pub fn emitter_count(&self) -> usize {
         self.surfaces.iter().filter(|s| self.materials[s.material].emission.max_element() > 0.0).count()
     }
+}
+
+/// The script-size limit, checked before anything else.
+fn check_size(src: &str, limits: &Limits) -> Result<(), Vec<Diagnostic>> {
+    if src.len() <= limits.max_script_bytes {
+        return Ok(());
+    }
+    let span = Span::new(limits.max_script_bytes, limits.max_script_bytes);
+    Err(vec![Diagnostic::new(
+        span,
+        format!("the script is {} bytes, over the limit of {} bytes", src.len(), limits.max_script_bytes),
+    )
+    .with_limit("max_script_bytes", limits.max_script_bytes as u64)])
 }

@@ -5,10 +5,11 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
+use super::numbers;
 use super::{Camera, Limits, Material, Scene, Shade, SolveSettings, Surface};
 use crate::gn::ast::{CameraDecl, Decl, MaterialDecl, ModelDecl, RenderDecl, Spanned};
-use crate::gn::diag::nearest;
-use crate::gn::{Ast, Diagnostic, LineIndex, Span};
+use crate::gn::diag::{list_names, nearest, shown};
+use crate::gn::{Ast, Diagnostic, LineIndex, Span, MAX_ERRORS};
 
 const CHANNELS: [&str; 3] = ["red", "green", "blue"];
 
@@ -21,6 +22,7 @@ const MAX_SIDE: u64 = 1 << 28;
 /// Validates `ast`. `syntax_ok` is false when the parser already reported errors: then
 /// whole-scene checks (an emitter, a `gn_render`) are skipped, since the missing piece
 /// may be in a command that failed to parse, and references to broken names are quiet.
+/// Checking stops once [`MAX_ERRORS`] errors are found.
 pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Result<Scene, Vec<Diagnostic>> {
     let mut v = Validator { lines: LineIndex::new(src), errors: Vec::new(), src_len: src.len() };
     let broken: Vec<(&str, &str)> = ast
@@ -36,6 +38,9 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
     let mut materials = Vec::new();
     let mut material_names: HashMap<&str, (usize, Span)> = HashMap::new();
     for decl in &ast.decls {
+        if v.full() {
+            break;
+        }
         if let Decl::Material(m) = decl {
             if v.unique(&mut material_names, &m.name, materials.len(), "material") {
                 if let Some(material) = v.material(m) {
@@ -48,7 +53,8 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
         }
     }
 
-    let mut surfaces = Vec::new();
+    let models = ast.decls.iter().filter(|d| matches!(d, Decl::Model(_))).count();
+    let mut surfaces = Vec::with_capacity(models.min(limits.max_surfaces));
     let mut surface_names: HashMap<&str, (usize, Span)> = HashMap::new();
     let mut patches: u64 = 0;
     // Elements (a patch without `elements` is one element): the limit counts these.
@@ -57,6 +63,9 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
     // Where the running total first passes the limit: the error points there.
     let mut crossed_at: Option<Span> = None;
     for decl in &ast.decls {
+        if v.full() {
+            break;
+        }
         if let Decl::Model(m) = decl {
             if !v.unique(&mut surface_names, &m.name, surfaces.len(), "surface") {
                 continue;
@@ -101,12 +110,15 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
     }
 
     let renders: Vec<&RenderDecl> =
-        ast.decls.iter().filter_map(|d| if let Decl::Render(r) = d { Some(r) } else { None }).collect();
+        ast.decls.iter().filter_map(|d| if let Decl::Render(r) = d { Some(&**r) } else { None }).collect();
     let mut cameras: HashMap<&str, (usize, Span)> = HashMap::new();
     let camera_decls: Vec<&CameraDecl> =
         ast.decls.iter().filter_map(|d| if let Decl::Camera(c) = d { Some(&**c) } else { None }).collect();
     let mut checked_cameras = Vec::new();
     for (i, c) in camera_decls.iter().enumerate() {
+        if v.full() {
+            break;
+        }
         if v.unique(&mut cameras, &c.name, i, "camera") {
             checked_cameras.push((c.name.value.as_str(), v.camera(c, limits)));
         }
@@ -183,6 +195,11 @@ struct Validator<'s> {
 }
 
 impl<'s> Validator<'s> {
+    /// Whether enough errors were found to stop checking.
+    fn full(&self) -> bool {
+        self.errors.len() >= MAX_ERRORS
+    }
+
     fn error(&mut self, span: Span, message: impl Into<String>) {
         self.errors.push(Diagnostic::new(span, message));
     }
@@ -198,7 +215,7 @@ impl<'s> Validator<'s> {
         if let Some((_, first)) = seen.get(name.value.as_str()) {
             let at = self.lines.line_col(first.start);
             self.errors.push(
-                Diagnostic::new(name.span, format!("{what} `{}` is defined twice", name.value))
+                Diagnostic::new(name.span, format!("{what} `{}` is defined twice", shown(&name.value)))
                     .with_help(format!("the first definition is at line {}, column {}", at.line, at.column)),
             );
             return false;
@@ -208,14 +225,11 @@ impl<'s> Validator<'s> {
     }
 
     fn undefined(&mut self, name: &Spanned<String>, what: &str, known: &[&str]) {
-        let mut d = Diagnostic::new(name.span, format!("undefined {what} `{}`", name.value));
+        let mut d = Diagnostic::new(name.span, format!("undefined {what} `{}`", shown(&name.value)));
         d = match nearest(&name.value, known) {
             Some(k) => d.with_help(format!("did you mean `{k}`?")),
             None if known.is_empty() => d.with_help(format!("no {what} is defined")),
-            None => d.with_help(format!(
-                "the {what}s are {}",
-                known.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ")
-            )),
+            None => d.with_help(format!("the {what}s are {}", list_names(known.iter().copied(), 10))),
         };
         self.errors.push(d);
     }
@@ -255,6 +269,7 @@ impl<'s> Validator<'s> {
                         format!("emission must be >= 0 in each channel; {} is {}", CHANNELS[c], e.value[c]),
                     );
                 }
+                self.errors.extend(numbers::emission(&e.value, e.span, CHANNELS));
                 DVec3::from_array(e.value)
             }
             None => DVec3::ZERO,
@@ -264,7 +279,7 @@ impl<'s> Validator<'s> {
             Some("gouraud") => Shade::Gouraud,
             Some(other) => {
                 let span = m.shade.as_ref().map_or(m.span, |s| s.span);
-                let mut d = Diagnostic::new(span, format!("unknown shading `{other}`: expected `gouraud` or `flat`"));
+                let mut d = Diagnostic::new(span, format!("unknown shading `{}`: expected `gouraud` or `flat`", shown(other)));
                 if let Some(k) = nearest(other, &["gouraud", "flat"]) {
                     d = d.with_help(format!("did you mean `{k}`?"));
                 }
@@ -285,7 +300,14 @@ impl<'s> Validator<'s> {
         let [p0, p1, p2] = m.points.value.map(DVec3::from_array);
         let (e1, e2) = (p1 - p0, p2 - p0);
         let scale = e1.length() * e2.length();
-        if e1.length() == 0.0 || e2.length() == 0.0 || (p1 - p2).length() == 0.0 {
+        let out_of_bounds = ["P0", "P1", "P2"]
+            .iter()
+            .zip(&m.points.value)
+            .find_map(|(p, value)| numbers::coordinates(&format!("point {p}"), value, m.points.span));
+        let short = numbers::edge("P1", e1.length(), m.points.span).or(numbers::edge("P2", e2.length(), m.points.span));
+        if let Some(d) = out_of_bounds.or(short) {
+            self.errors.push(d);
+        } else if e1.length() == 0.0 || e2.length() == 0.0 || (p1 - p2).length() == 0.0 {
             self.errors.push(
                 Diagnostic::new(m.points.span, "degenerate surface: two of its three points coincide")
                     .with_help("P0, P1 and P2 must be three corners of a parallelogram"),
@@ -329,7 +351,7 @@ impl<'s> Validator<'s> {
             Some(other) => {
                 let span = m.receivers.as_ref().map_or(m.span, |r| r.span);
                 let mut d =
-                    Diagnostic::new(span, format!("unknown receivers `{other}`: expected `centres` or `vertices`"));
+                    Diagnostic::new(span, format!("unknown receivers `{}`: expected `centres` or `vertices`", shown(other)));
                 if let Some(k) = nearest(other, &["centres", "vertices"]) {
                     d = d.with_help(format!("did you mean `{k}`?"));
                 }
@@ -372,6 +394,15 @@ impl<'s> Validator<'s> {
     /// The camera and its number of shadow rays (a camera option in Gn, a solver setting here).
     fn camera(&mut self, c: &CameraDecl, limits: &Limits) -> Option<(Camera, u8)> {
         let before = self.errors.len();
+        for (what, value) in [("eye", &c.eye), ("lookat", &c.lookat), ("view", &c.view), ("up", &c.up)] {
+            if let Some(v) = value {
+                self.errors.extend(numbers::coordinates(what, &v.value, v.span));
+            }
+        }
+        if self.errors.len() > before {
+            // The directions below would be computed from out-of-bounds vectors.
+            return None;
+        }
         let eye = match &c.eye {
             Some(e) => DVec3::from_array(e.value),
             None => {
@@ -446,7 +477,7 @@ impl<'s> Validator<'s> {
                     && label.chars().all(|ch| ch.is_ascii_alphanumeric() || matches!(ch, '_' | '-' | '.'));
                 if !ok {
                     self.errors.push(
-                        Diagnostic::new(o.span, format!("output `{label}` is not a valid image label"))
+                        Diagnostic::new(o.span, format!("output `{}` is not a valid image label", shown(label)))
                             .with_help("output is a label, never a path: use letters, digits, `_`, `-` and `.` (up to 128), like `box.png`"),
                     );
                 } else if !(label.ends_with(".png") || label.ends_with(".ppm")) {
@@ -479,9 +510,7 @@ impl<'s> Validator<'s> {
         }
         let exposure = c.exposure.as_ref().map_or(1.0, |e| e.value);
         if let Some(e) = &c.exposure {
-            if e.value <= 0.0 {
-                self.error(e.span, format!("exposure must be > 0; found {}", e.value));
-            }
+            self.errors.extend(numbers::exposure(e.value, e.span));
         }
         (self.errors.len() == before)
             .then(|| Camera {

@@ -4,6 +4,7 @@
 //! store, which runs the state machine.
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use axum::body::{Body, Bytes};
@@ -180,10 +181,13 @@ async fn submit(State(shared): State<Arc<Shared>>, headers: HeaderMap, body: Bod
     }
     let bytes = body::read_to_limit(body, &headers, shared.config.max_body).await?;
     let limits = shared.config.limits.clone();
-    // Parsing a large script takes a while: not on the async threads.
+    // Parsing a large script takes a while: not on the async threads. A client that goes
+    // away drops this future, and with it the guard, which stops the parse.
     let jobs = shared.jobs.clone();
+    let parse = CancelOnDrop::default();
+    let cancel = parse.flag();
     let record = tokio::task::spawn_blocking(move || -> Result<JobRecord, ApiError> {
-        let (scene, script) = parse_script(&bytes, &limits)?;
+        let (scene, script) = parse_script(&bytes, &limits, &cancel)?;
         Ok(jobs.submit(&scene, script)?)
     })
     .await
@@ -197,8 +201,26 @@ async fn submit(State(shared): State<Arc<Shared>>, headers: HeaderMap, body: Bod
     Ok(response)
 }
 
-/// Bytes -> validated scene, or the script errors with lines and columns.
-fn parse_script(bytes: &Bytes, limits: &Limits) -> Result<(Scene, String), ApiError> {
+/// Sets its flag when dropped: a blocking parse checks the flag and stops once the
+/// handler that started it is gone.
+#[derive(Default)]
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl CancelOnDrop {
+    fn flag(&self) -> Arc<AtomicBool> {
+        self.0.clone()
+    }
+}
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Bytes -> validated scene, or the script errors with lines and columns; stops early
+/// once `cancel` is set.
+fn parse_script(bytes: &Bytes, limits: &Limits, cancel: &AtomicBool) -> Result<(Scene, String), ApiError> {
     let src = match std::str::from_utf8(bytes) {
         Ok(s) => s,
         Err(e) => {
@@ -217,7 +239,9 @@ fn parse_script(bytes: &Bytes, limits: &Limits) -> Result<(Scene, String), ApiEr
             });
         }
     };
-    let scene = Scene::from_script(src, limits).map_err(|d| ApiError::script(src, &d))?;
+    let parsed = Scene::from_script_cancellable(src, limits, cancel)
+        .ok_or_else(|| ApiError::Internal("the parse stopped: the client went away".into()))?;
+    let scene = parsed.map_err(|d| ApiError::script(src, &d))?;
     Ok((scene, src.to_string()))
 }
 
@@ -375,6 +399,17 @@ mod tests {
         assert_eq!(bearer_token("Basic abc"), None);
         assert_eq!(bearer_token("Bearerabc"), None);
         assert_eq!(bearer_token("Bearer"), None);
+    }
+
+    #[test]
+    fn work_for_a_request_stops_when_its_handler_is_dropped() {
+        let guard = CancelOnDrop::default();
+        let cancel = guard.flag();
+        assert!(!cancel.load(Ordering::Relaxed));
+        drop(guard);
+        let script = Bytes::from("set a 1\n".repeat(1000));
+        let e = parse_script(&script, &Limits::default(), &cancel).map(|_| ()).unwrap_err();
+        assert!(matches!(e, ApiError::Internal(m) if m.contains("client went away")));
     }
 
     #[test]

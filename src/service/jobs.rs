@@ -157,6 +157,8 @@ impl Jobs {
                     // (possibly on another node), with no limit tighter than any node's.
                     let limits = Limits {
                         max_script_bytes: usize::MAX,
+                        max_variable_bytes: usize::MAX,
+                        max_expanded_bytes: usize::MAX,
                         max_surfaces: usize::MAX,
                         max_patches: u64::MAX,
                         max_pixels: u64::MAX,
