@@ -129,10 +129,7 @@ fn abuse_shapes(bytes: usize) -> Vec<(&'static str, String)> {
     let zeros = format!("set z {{{}}}\n", "0 ".repeat(200_000));
     vec![
         ("copies of one value", copies(bytes)),
-        (
-            "long material names",
-            repeated(&long, bytes, |i| format!("gn_material ${{a}}{i} radiosity reflect 0 0 0\n")),
-        ),
+        ("long material names", repeated(&long, bytes, |i| format!("gn_material ${{a}}{i} radiosity reflect 0 0 0\n"))),
         ("long words in messages", repeated(&long, bytes, |_| "$a\n".into())),
         ("many empty commands", repeated("", bytes, |_| "a;".into())),
         ("many variables", repeated("", bytes, |i| format!("set v{i} 1\n"))),
@@ -145,7 +142,19 @@ fn abuse_shapes(bytes: usize) -> Vec<(&'static str, String)> {
         ("one command of many words", repeated("gn_material m radiosity", bytes, |_| " {a}b".into())),
         ("one long list", repeated(&zeros, bytes, |i| format!("gn_model m{i} recsurface $z\n"))),
         ("many lines", repeated("", bytes - 4, |_| "\n".into()) + "foo\n"),
+        ("many renders", repeated(BASE, bytes, |_| "gn_render c\n".into())),
+        ("many cameras", repeated(BASE, bytes, |i| format!("gn_camera c{i}\n"))),
+        ("many materials", repeated(BASE, bytes, |i| format!("gn_material m{i} radiosity\n"))),
+        ("many duplicates", repeated(BASE, bytes, |_| "gn_material white radiosity reflect 0 0 0\n".into())),
+        ("many misspelt names", misspelt_names(bytes)),
     ]
+}
+
+/// Materials with names alike, then surfaces naming each with a typo: every error
+/// searches the names for a suggestion.
+fn misspelt_names(bytes: usize) -> String {
+    let materials = repeated("", bytes / 2, |i| format!("gn_material material_{i:06} radiosity reflect 0 0 0\n"));
+    repeated(&materials, bytes, |i| format!("gn_model s{i} recsurface 0 0 0 1 0 0 0 1 0 material material_{i:06}x\n"))
 }
 
 /// The bound the tests hold a parse's memory to: a small multiple of the script limit.
@@ -216,9 +225,8 @@ fn redefining_a_variable_replaces_it_so_a_loop_of_sets_is_fine() {
 #[test]
 fn expanded_words_are_bounded_by_max_expanded_bytes() {
     // Each `$a` is a copy of 100,000 bytes; no variable holds more than one.
-    let script = format!("set a {}\n", "x".repeat(100_000))
-        + &"gn_camera c$a\n".repeat(5)
-        + &base_with_line(6, "gn_render cam");
+    let script =
+        format!("set a {}\n", "x".repeat(100_000)) + &"gn_camera c$a\n".repeat(5) + &base_with_line(6, "gn_render cam");
     let limits = Limits { max_expanded_bytes: 350_000, ..Limits::default() };
     let errors = Scene::from_script(&script, &limits).unwrap_err();
     let e = errors.iter().find(|e| e.limit.is_some()).expect("a limit error");
@@ -362,11 +370,7 @@ async fn the_service_answers_100000_bad_lines_with_a_bounded_body() {
     let r = post_script(&server, bad_lines()).await;
     assert_eq!(r.status(), 422);
     let body = r.bytes().await.unwrap();
-    println!(
-        "POST of 100,000 bad lines: {} bytes of problem, {:.3} s",
-        body.len(),
-        started.elapsed().as_secs_f64()
-    );
+    println!("POST of 100,000 bad lines: {} bytes of problem, {:.3} s", body.len(), started.elapsed().as_secs_f64());
     let problem: Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(problem["code"], "script_invalid");
     assert_eq!(problem["errors"].as_array().unwrap().len(), MAX_ERRORS + 1);

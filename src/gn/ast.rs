@@ -25,34 +25,122 @@ pub enum Decl {
     Render(Box<RenderDecl>),
     /// A command that had a syntax error after its name was read: keeping the name stops
     /// one error cascading into "undefined material" errors wherever it is used.
-    Broken {
-        command: &'static str,
-        name: String,
-    },
+    Broken(Box<BrokenDecl>),
 }
 
-/// `gn_material NAME radiosity ...`
+/// What is known of a broken command: which it was and the name it declared.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BrokenDecl {
+    pub command: &'static str,
+    pub name: String,
+}
+
+/// An option's value as written: typed (numbers are numbers), not checked for meaning.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Vec3(Vec3),
+    Number(f64),
+    Count(u64),
+    Pair([u64; 2]),
+    Name(String),
+    Flag,
+}
+
+/// The options a command was given (each at most once), with where each was written.
+/// Only the options given take room, so a long list of bare commands stays small.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Options(pub Vec<(&'static str, Value, Span)>);
+
+impl Options {
+    fn get(&self, name: &str) -> Option<(&Value, Span)> {
+        self.0.iter().find(|(n, _, _)| *n == name).map(|(_, v, s)| (v, *s))
+    }
+
+    pub fn vec3(&self, name: &str) -> Option<Spanned<Vec3>> {
+        match self.get(name)? {
+            (Value::Vec3(value), span) => Some(Spanned { value: *value, span }),
+            _ => None,
+        }
+    }
+
+    pub fn number(&self, name: &str) -> Option<Spanned<f64>> {
+        match self.get(name)? {
+            (Value::Number(value), span) => Some(Spanned { value: *value, span }),
+            _ => None,
+        }
+    }
+
+    pub fn count(&self, name: &str) -> Option<Spanned<u64>> {
+        match self.get(name)? {
+            (Value::Count(value), span) => Some(Spanned { value: *value, span }),
+            _ => None,
+        }
+    }
+
+    pub fn pair(&self, name: &str) -> Option<Spanned<[u64; 2]>> {
+        match self.get(name)? {
+            (Value::Pair(value), span) => Some(Spanned { value: *value, span }),
+            _ => None,
+        }
+    }
+
+    pub fn name(&self, name: &str) -> Option<Spanned<&str>> {
+        match self.get(name)? {
+            (Value::Name(value), span) => Some(Spanned { value: value.as_str(), span }),
+            _ => None,
+        }
+    }
+
+    pub fn flag(&self, name: &str) -> Option<Span> {
+        self.get(name).map(|(_, span)| span)
+    }
+}
+
+/// Typed accessors for a declaration's options, one a line: `fn NAME(&self) -> ...`.
+macro_rules! options {
+    ($($option:ident: $kind:ident -> $ty:ty;)*) => {
+        $(
+            pub fn $option(&self) -> Option<$ty> {
+                self.options.$kind(stringify!($option))
+            }
+        )*
+    };
+}
+
+/// `gn_material NAME radiosity ...`: options `reflect`, `emission`, `shade`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MaterialDecl {
     pub span: Span,
     pub name: Spanned<String>,
-    pub reflect: Option<Spanned<Vec3>>,
-    pub emission: Option<Spanned<Vec3>>,
-    pub shade: Option<Spanned<String>>,
+    pub options: Options,
 }
 
-/// `gn_model NAME recsurface {P0 P1 P2} ...`
+impl MaterialDecl {
+    options! {
+        reflect: vec3 -> Spanned<Vec3>;
+        emission: vec3 -> Spanned<Vec3>;
+        shade: name -> Spanned<&str>;
+    }
+}
+
+/// `gn_model NAME recsurface {P0 P1 P2} ...`: options `subdivide`, `elements` (each
+/// patch split into M x N receiving elements), `receivers` (where elements receive
+/// light: `centres` or `vertices`), `material`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModelDecl {
     pub span: Span,
     pub name: Spanned<String>,
     pub points: Spanned<[Vec3; 3]>,
-    pub subdivide: Option<Spanned<[u64; 2]>>,
-    /// `elements M N`: each patch split into M x N receiving elements.
-    pub elements: Option<Spanned<[u64; 2]>>,
-    /// `receivers centres|vertices`: where elements receive light.
-    pub receivers: Option<Spanned<String>>,
-    pub material: Option<Spanned<String>>,
+    pub options: Options,
+}
+
+impl ModelDecl {
+    options! {
+        subdivide: pair -> Spanned<[u64; 2]>;
+        elements: pair -> Spanned<[u64; 2]>;
+        receivers: name -> Spanned<&str>;
+        material: name -> Spanned<&str>;
+    }
 }
 
 /// `gn_camera NAME ...`
@@ -60,27 +148,39 @@ pub struct ModelDecl {
 pub struct CameraDecl {
     pub span: Span,
     pub name: Spanned<String>,
-    pub eye: Option<Spanned<Vec3>>,
-    pub lookat: Option<Spanned<Vec3>>,
-    pub view: Option<Spanned<Vec3>>,
-    pub up: Option<Spanned<Vec3>>,
-    pub fov: Option<Spanned<f64>>,
-    pub size: Option<Spanned<[u64; 2]>>,
-    pub output: Option<Spanned<String>>,
-    pub iteration: Option<Spanned<u64>>,
-    pub addambient: Option<Span>,
-    pub shadows: Option<Spanned<u64>>,
-    pub samples: Option<Spanned<u64>>,
-    pub exposure: Option<Spanned<f64>>,
+    pub options: Options,
 }
 
-/// `gn_render CAMERA ...`
+impl CameraDecl {
+    options! {
+        eye: vec3 -> Spanned<Vec3>;
+        lookat: vec3 -> Spanned<Vec3>;
+        view: vec3 -> Spanned<Vec3>;
+        up: vec3 -> Spanned<Vec3>;
+        fov: number -> Spanned<f64>;
+        size: pair -> Spanned<[u64; 2]>;
+        output: name -> Spanned<&str>;
+        iteration: count -> Spanned<u64>;
+        addambient: flag -> Span;
+        shadows: count -> Spanned<u64>;
+        samples: count -> Spanned<u64>;
+        exposure: number -> Spanned<f64>;
+    }
+}
+
+/// `gn_render CAMERA ...`: options `threshold`, `maxshots`, `overshoot` (each shot sends
+/// F times the unshot radiosity).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderDecl {
     pub span: Span,
     pub camera: Spanned<String>,
-    pub threshold: Option<Spanned<f64>>,
-    pub maxshots: Option<Spanned<u64>>,
-    /// `overshoot F`: each shot sends F times the unshot radiosity.
-    pub overshoot: Option<Spanned<f64>>,
+    pub options: Options,
+}
+
+impl RenderDecl {
+    options! {
+        threshold: number -> Spanned<f64>;
+        maxshots: count -> Spanned<u64>;
+        overshoot: number -> Spanned<f64>;
+    }
 }

@@ -76,12 +76,9 @@ impl Expanded {
     pub fn add(&mut self, len: usize, at: Span) -> Result<(), Diagnostic> {
         self.bytes = self.bytes.saturating_add(len);
         if self.bytes > self.max {
-            let d = Diagnostic::new(
-                at,
-                format!("the words after substitution pass the limit of {} bytes", self.max),
-            )
-            .with_help("each `$NAME` is a copy of the variable's value: substitute long values less often")
-            .with_limit("max_expanded_bytes", self.max as u64);
+            let d = Diagnostic::new(at, format!("the words after substitution pass the limit of {} bytes", self.max))
+                .with_help("each `$NAME` is a copy of the variable's value: substitute long values less often")
+                .with_limit("max_expanded_bytes", self.max as u64);
             return Err(d);
         }
         Ok(())

@@ -12,7 +12,7 @@ pub mod parser;
 pub mod words;
 
 pub use ast::Ast;
-pub use diag::{Diagnostic, LimitExceeded, LineCol, LineIndex, Span};
 pub use budget::ParseLimits;
 pub use diag::MAX_ERRORS;
+pub use diag::{Diagnostic, LimitExceeded, LineCol, LineIndex, Span};
 pub use parser::{parse, parse_cancellable, Parsed};

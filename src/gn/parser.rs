@@ -120,7 +120,7 @@ fn run(src: &str, limits: &ParseLimits, cancel: Option<&AtomicBool>) -> (Parsed,
                 let (d, broken) = *failed;
                 let limit = d.limit.is_some();
                 errors.push(d);
-                decls.extend(broken.map(|(command, name)| Decl::Broken { command, name }));
+                decls.extend(broken.map(|(command, name)| Decl::Broken(Box::new(BrokenDecl { command, name }))));
                 if limit {
                     break;
                 }
@@ -209,57 +209,22 @@ fn declaration(args: &mut Args, command: &str, span: Span, name: Spanned<String>
     Ok(match command {
         "gn_material" => {
             args.keyword("radiosity", "lighting model")?;
-            let mut o = args.options(MATERIAL_OPTIONS)?;
-            Decl::Material(Box::new(MaterialDecl {
-                span,
-                name,
-                reflect: o.vec3("reflect"),
-                emission: o.vec3("emission"),
-                shade: o.name("shade"),
-            }))
+            let options = args.options(MATERIAL_OPTIONS)?;
+            Decl::Material(Box::new(MaterialDecl { span, name, options }))
         }
         "gn_model" => {
             args.keyword("recsurface", "geometry")?;
             let points = args.points()?;
-            let mut o = args.options(MODEL_OPTIONS)?;
-            Decl::Model(Box::new(ModelDecl {
-                span,
-                name,
-                points,
-                subdivide: o.pair("subdivide"),
-                elements: o.pair("elements"),
-                receivers: o.name("receivers"),
-                material: o.name("material"),
-            }))
+            let options = args.options(MODEL_OPTIONS)?;
+            Decl::Model(Box::new(ModelDecl { span, name, points, options }))
         }
         "gn_camera" => {
-            let mut o = args.options(CAMERA_OPTIONS)?;
-            Decl::Camera(Box::new(CameraDecl {
-                span,
-                name,
-                eye: o.vec3("eye"),
-                lookat: o.vec3("lookat"),
-                view: o.vec3("view"),
-                up: o.vec3("up"),
-                fov: o.number("fov"),
-                size: o.pair("size"),
-                output: o.name("output"),
-                iteration: o.count("iteration"),
-                addambient: o.flag("addambient"),
-                shadows: o.count("shadows"),
-                samples: o.count("samples"),
-                exposure: o.number("exposure"),
-            }))
+            let options = args.options(CAMERA_OPTIONS)?;
+            Decl::Camera(Box::new(CameraDecl { span, name, options }))
         }
         _ => {
-            let mut o = args.options(RENDER_OPTIONS)?;
-            Decl::Render(Box::new(RenderDecl {
-                span,
-                camera: name,
-                threshold: o.number("threshold"),
-                maxshots: o.count("maxshots"),
-                overshoot: o.number("overshoot"),
-            }))
+            let options = args.options(RENDER_OPTIONS)?;
+            Decl::Render(Box::new(RenderDecl { span, camera: name, options }))
         }
     })
 }
@@ -319,12 +284,13 @@ impl<'w> Args<'w> {
 
     /// Options in any order, each at most once, names with or without a leading `-`.
     fn options(&mut self, specs: &'static [OptSpec]) -> ArgResult<Options> {
-        let mut found: Options = Options(Vec::new());
+        let mut found = Options::default();
         while let Some(w) = self.next() {
             let name = w.text.strip_prefix('-').unwrap_or(&w.text);
             let Some(spec) = specs.iter().find(|s| s.name == name) else {
                 let known: Vec<&str> = specs.iter().map(|s| s.name).collect();
-                let mut d = Diagnostic::new(w.span, format!("unknown option `{}` for `{}`", shown(&w.text), self.command));
+                let mut d =
+                    Diagnostic::new(w.span, format!("unknown option `{}` for `{}`", shown(&w.text), self.command));
                 d = match nearest(name, &known) {
                     Some(k) => d.with_help(format!("did you mean `{k}`?")),
                     None => d.with_help(format!("the options are {}", list_names(known.iter().copied(), 20))),
@@ -357,6 +323,8 @@ impl<'w> Args<'w> {
             let span = if spec.kind == Kind::Flag { w.span } else { value_start.to(last) };
             found.0.push((spec.name, value, span));
         }
+        // Kept in the parse tree: no room beyond what was given.
+        found.0.shrink_to_fit();
         Ok(found)
     }
 
@@ -494,63 +462,4 @@ fn count(w: &Word) -> Result<u64, Diagnostic> {
         return err(w.span, format!("`{q}` is too large"));
     }
     err(w.span, format!("expected a whole number, found `{q}`"))
-}
-
-/// The options a command was given, taken out by the builder of its declaration.
-struct Options(Vec<(&'static str, Value, Span)>);
-
-enum Value {
-    Vec3(Vec3),
-    Number(f64),
-    Count(u64),
-    Pair([u64; 2]),
-    Name(String),
-    Flag,
-}
-
-impl Options {
-    fn take(&mut self, name: &str) -> Option<(Value, Span)> {
-        let i = self.0.iter().position(|(n, _, _)| *n == name)?;
-        let (_, v, s) = self.0.swap_remove(i);
-        Some((v, s))
-    }
-
-    fn vec3(&mut self, name: &str) -> Option<Spanned<Vec3>> {
-        match self.take(name)? {
-            (Value::Vec3(value), span) => Some(Spanned { value, span }),
-            _ => None,
-        }
-    }
-
-    fn number(&mut self, name: &str) -> Option<Spanned<f64>> {
-        match self.take(name)? {
-            (Value::Number(value), span) => Some(Spanned { value, span }),
-            _ => None,
-        }
-    }
-
-    fn count(&mut self, name: &str) -> Option<Spanned<u64>> {
-        match self.take(name)? {
-            (Value::Count(value), span) => Some(Spanned { value, span }),
-            _ => None,
-        }
-    }
-
-    fn pair(&mut self, name: &str) -> Option<Spanned<[u64; 2]>> {
-        match self.take(name)? {
-            (Value::Pair(value), span) => Some(Spanned { value, span }),
-            _ => None,
-        }
-    }
-
-    fn name(&mut self, name: &str) -> Option<Spanned<String>> {
-        match self.take(name)? {
-            (Value::Name(value), span) => Some(Spanned { value, span }),
-            _ => None,
-        }
-    }
-
-    fn flag(&mut self, name: &str) -> Option<Span> {
-        self.take(name).map(|(_, s)| s)
-    }
 }

@@ -29,7 +29,7 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
         .decls
         .iter()
         .filter_map(|d| match d {
-            Decl::Broken { command, name } => Some((*command, name.as_str())),
+            Decl::Broken(b) => Some((b.command, b.name.as_str())),
             _ => None,
         })
         .collect();
@@ -85,7 +85,7 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
             patches = patches.saturating_add(n);
             elements = elements.saturating_add(n.saturating_mul(surface.elements_per_patch()));
             if elements > max_elements && crossed_at.is_none() {
-                let span = match (&m.elements, &m.subdivide) {
+                let span = match (m.elements(), m.subdivide()) {
                     (Some(e), _) => e.span,
                     (None, Some(s)) => s.span,
                     (None, None) => m.name.span,
@@ -126,6 +126,9 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
 
     let mut render = None;
     for (k, r) in renders.iter().enumerate() {
+        if v.full() {
+            break;
+        }
         if k > 0 {
             let first = v.lines.line_col(renders[0].span.start);
             v.errors.push(
@@ -140,7 +143,7 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
             None => {
                 if !broken.contains(&("gn_camera", r.camera.value.as_str())) {
                     let names: Vec<&str> = checked_cameras.iter().map(|(n, _)| *n).collect();
-                    v.undefined(&r.camera, "camera", &names);
+                    v.undefined(r.camera.value.as_str(), r.camera.span, "camera", &names);
                 }
                 None
             }
@@ -224,9 +227,9 @@ impl<'s> Validator<'s> {
         true
     }
 
-    fn undefined(&mut self, name: &Spanned<String>, what: &str, known: &[&str]) {
-        let mut d = Diagnostic::new(name.span, format!("undefined {what} `{}`", shown(&name.value)));
-        d = match nearest(&name.value, known) {
+    fn undefined(&mut self, name: &str, span: Span, what: &str, known: &[&str]) {
+        let mut d = Diagnostic::new(span, format!("undefined {what} `{}`", shown(name)));
+        d = match nearest(name, known) {
             Some(k) => d.with_help(format!("did you mean `{k}`?")),
             None if known.is_empty() => d.with_help(format!("no {what} is defined")),
             None => d.with_help(format!("the {what}s are {}", list_names(known.iter().copied(), 10))),
@@ -240,7 +243,7 @@ impl<'s> Validator<'s> {
 
     fn material(&mut self, m: &MaterialDecl) -> Option<Material> {
         let before = self.errors.len();
-        let reflect = match &m.reflect {
+        let reflect = match m.reflect() {
             Some(r) => {
                 for (c, value) in r.value.iter().enumerate() {
                     if !(0.0..1.0).contains(value) {
@@ -261,7 +264,7 @@ impl<'s> Validator<'s> {
                 DVec3::ZERO
             }
         };
-        let emission = match &m.emission {
+        let emission = match m.emission() {
             Some(e) => {
                 if let Some(c) = e.value.iter().position(|v| *v < 0.0) {
                     self.error(
@@ -274,12 +277,13 @@ impl<'s> Validator<'s> {
             }
             None => DVec3::ZERO,
         };
-        let shade = match m.shade.as_ref().map(|s| s.value.as_str()) {
+        let shade = match m.shade().map(|s| s.value) {
             None | Some("flat") => Shade::Flat,
             Some("gouraud") => Shade::Gouraud,
             Some(other) => {
-                let span = m.shade.as_ref().map_or(m.span, |s| s.span);
-                let mut d = Diagnostic::new(span, format!("unknown shading `{}`: expected `gouraud` or `flat`", shown(other)));
+                let span = m.shade().map_or(m.span, |s| s.span);
+                let mut d =
+                    Diagnostic::new(span, format!("unknown shading `{}`: expected `gouraud` or `flat`", shown(other)));
                 if let Some(k) = nearest(other, &["gouraud", "flat"]) {
                     d = d.with_help(format!("did you mean `{k}`?"));
                 }
@@ -318,7 +322,7 @@ impl<'s> Validator<'s> {
                     .with_help("P0, P1 and P2 must be three corners of a parallelogram"),
             );
         }
-        let subdivide = match &m.subdivide {
+        let subdivide = match m.subdivide() {
             Some(s) => {
                 if s.value.contains(&0) {
                     self.error(s.span, "subdivide must be at least 1 1");
@@ -331,7 +335,7 @@ impl<'s> Validator<'s> {
             }
             None => [1, 1],
         };
-        let elements = match &m.elements {
+        let elements = match m.elements() {
             Some(e) => {
                 if e.value.contains(&0) {
                     self.error(e.span, "elements must be at least 1 1");
@@ -345,13 +349,15 @@ impl<'s> Validator<'s> {
             }
             None => None,
         };
-        let vertex_receivers = match m.receivers.as_ref().map(|r| r.value.as_str()) {
+        let vertex_receivers = match m.receivers().map(|r| r.value) {
             None | Some("centres") | Some("centers") => false,
             Some("vertices") => true,
             Some(other) => {
-                let span = m.receivers.as_ref().map_or(m.span, |r| r.span);
-                let mut d =
-                    Diagnostic::new(span, format!("unknown receivers `{}`: expected `centres` or `vertices`", shown(other)));
+                let span = m.receivers().map_or(m.span, |r| r.span);
+                let mut d = Diagnostic::new(
+                    span,
+                    format!("unknown receivers `{}`: expected `centres` or `vertices`", shown(other)),
+                );
                 if let Some(k) = nearest(other, &["centres", "vertices"]) {
                     d = d.with_help(format!("did you mean `{k}`?"));
                 }
@@ -359,19 +365,19 @@ impl<'s> Validator<'s> {
                 false
             }
         };
-        if let (Some(r), None) = (&m.receivers, &m.elements) {
+        if let (Some(r), None) = (m.receivers(), m.elements()) {
             self.errors.push(
                 Diagnostic::new(r.span, "`receivers` applies to elements: this surface has no `elements`")
                     .with_help("add `elements M N`, or drop `receivers`"),
             );
         }
-        let material = match &m.material {
-            Some(name) => match materials.get(name.value.as_str()) {
+        let material = match m.material() {
+            Some(name) => match materials.get(name.value) {
                 Some((index, _)) => *index,
                 None => {
-                    if !broken.contains(&("gn_material", name.value.as_str())) {
+                    if !broken.contains(&("gn_material", name.value)) {
                         let known: Vec<&str> = materials.keys().copied().collect();
-                        self.undefined(name, "material", &known);
+                        self.undefined(name.value, name.span, "material", &known);
                     }
                     0
                 }
@@ -394,7 +400,7 @@ impl<'s> Validator<'s> {
     /// The camera and its number of shadow rays (a camera option in Gn, a solver setting here).
     fn camera(&mut self, c: &CameraDecl, limits: &Limits) -> Option<(Camera, u8)> {
         let before = self.errors.len();
-        for (what, value) in [("eye", &c.eye), ("lookat", &c.lookat), ("view", &c.view), ("up", &c.up)] {
+        for (what, value) in [("eye", c.eye()), ("lookat", c.lookat()), ("view", c.view()), ("up", c.up())] {
             if let Some(v) = value {
                 self.errors.extend(numbers::coordinates(what, &v.value, v.span));
             }
@@ -403,14 +409,14 @@ impl<'s> Validator<'s> {
             // The directions below would be computed from out-of-bounds vectors.
             return None;
         }
-        let eye = match &c.eye {
+        let eye = match c.eye() {
             Some(e) => DVec3::from_array(e.value),
             None => {
                 self.missing(c.name.span, "gn_camera", "eye X Y Z");
                 DVec3::ZERO
             }
         };
-        let forward = match (&c.lookat, &c.view) {
+        let forward = match (c.lookat(), c.view()) {
             (Some(_), Some(view)) => {
                 self.error(view.span, "give `lookat` or `view`, not both");
                 DVec3::Z
@@ -435,10 +441,10 @@ impl<'s> Validator<'s> {
             }
         }
         .normalize_or_zero();
-        let up_given = c.up.as_ref().map_or(DVec3::Y, |u| DVec3::from_array(u.value));
+        let up_given = c.up().map_or(DVec3::Y, |u| DVec3::from_array(u.value));
         let right = forward.cross(up_given);
         if up_given.length() == 0.0 || right.length() <= 1e-9 * up_given.length() {
-            let span = c.up.as_ref().map_or(c.name.span, |u| u.span);
+            let span = c.up().map_or(c.name.span, |u| u.span);
             self.errors.push(
                 Diagnostic::new(
                     span,
@@ -448,14 +454,14 @@ impl<'s> Validator<'s> {
             );
         }
         let up = right.cross(forward).normalize_or_zero();
-        let fov_deg = c.fov.as_ref().map_or(50.0, |f| f.value);
-        if let Some(f) = &c.fov {
+        let fov_deg = c.fov().map_or(50.0, |f| f.value);
+        if let Some(f) = c.fov() {
             if !(f.value > 0.0 && f.value < 180.0) {
                 self.error(f.span, format!("fov must be between 0 and 180 degrees, exclusive; found {}", f.value));
             }
         }
-        let [width, height] = c.size.as_ref().map_or([256, 256], |s| s.value);
-        if let Some(s) = &c.size {
+        let [width, height] = c.size().map_or([256, 256], |s| s.value);
+        if let Some(s) = c.size() {
             if width == 0 || height == 0 {
                 self.error(s.span, "size must be at least 1 1");
             } else if width.saturating_mul(height) > limits.max_pixels || width > 65_535 || height > 65_535 {
@@ -468,9 +474,9 @@ impl<'s> Validator<'s> {
                 );
             }
         }
-        let output = match &c.output {
+        let output = match c.output() {
             Some(o) => {
-                let label = o.value.as_str();
+                let label = o.value;
                 let ok = !label.is_empty()
                     && label.len() <= 128
                     && !label.starts_with('.')
@@ -490,14 +496,14 @@ impl<'s> Validator<'s> {
             }
             None => format!("{}.png", c.name.value),
         };
-        let shadows = c.shadows.as_ref().map_or(4, |s| s.value);
-        if let Some(s) = &c.shadows {
+        let shadows = c.shadows().map_or(4, |s| s.value);
+        if let Some(s) = c.shadows() {
             if s.value > 4 {
                 self.error(s.span, format!("shadows is the number of visibility rays, 0 to 4; found {}", s.value));
             }
         }
-        let samples = c.samples.as_ref().map_or(2, |s| s.value);
-        if let Some(s) = &c.samples {
+        let samples = c.samples().map_or(2, |s| s.value);
+        if let Some(s) = c.samples() {
             if s.value == 0 || s.value > u64::from(limits.max_samples) {
                 let d =
                     Diagnostic::new(s.span, format!("samples must be 1 to {}; found {}", limits.max_samples, s.value));
@@ -508,8 +514,8 @@ impl<'s> Validator<'s> {
                 });
             }
         }
-        let exposure = c.exposure.as_ref().map_or(1.0, |e| e.value);
-        if let Some(e) = &c.exposure {
+        let exposure = c.exposure().map_or(1.0, |e| e.value);
+        if let Some(e) = c.exposure() {
             self.errors.extend(numbers::exposure(e.value, e.span));
         }
         (self.errors.len() == before)
@@ -522,8 +528,8 @@ impl<'s> Validator<'s> {
                 width: width as u32,
                 height: height as u32,
                 output,
-                iteration: c.iteration.as_ref().map_or(0, |i| i.value),
-                add_ambient: c.addambient.is_some(),
+                iteration: c.iteration().map_or(0, |i| i.value),
+                add_ambient: c.addambient().is_some(),
                 samples: samples as u32,
                 exposure,
             })
@@ -532,8 +538,8 @@ impl<'s> Validator<'s> {
 
     fn render_settings(&mut self, r: &RenderDecl) -> Option<SolveSettings> {
         let before = self.errors.len();
-        let threshold = r.threshold.as_ref().map_or(0.1, |t| t.value);
-        if let Some(t) = &r.threshold {
+        let threshold = r.threshold().map_or(0.1, |t| t.value);
+        if let Some(t) = r.threshold() {
             if !(t.value > 0.0 && t.value <= 1.0) {
                 self.error(
                     t.span,
@@ -541,12 +547,12 @@ impl<'s> Validator<'s> {
                 );
             }
         }
-        if let Some(m) = &r.maxshots {
+        if let Some(m) = r.maxshots() {
             if m.value == 0 {
                 self.error(m.span, "maxshots must be at least 1");
             }
         }
-        if let Some(o) = &r.overshoot {
+        if let Some(o) = r.overshoot() {
             if !(1.0..=1.9).contains(&o.value) {
                 self.errors.push(
                     Diagnostic::new(
@@ -559,9 +565,9 @@ impl<'s> Validator<'s> {
         }
         (self.errors.len() == before).then(|| SolveSettings {
             threshold,
-            max_shots: r.maxshots.as_ref().map(|m| m.value),
+            max_shots: r.maxshots().map(|m| m.value),
             shadow_rays: 4,
-            relaxation: r.overshoot.as_ref().map_or(SolveSettings::DEFAULT_RELAXATION, |o| o.value),
+            relaxation: r.overshoot().map_or(SolveSettings::DEFAULT_RELAXATION, |o| o.value),
         })
     }
 }
