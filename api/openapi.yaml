@@ -70,7 +70,9 @@ components:
             disk_full, store_read_only and store_corrupt (503, with Retry-After).
         errors:
           type: array
-          description: For script_invalid and scene_too_large, every error in the script.
+          description: |
+            For script_invalid and scene_too_large, the errors in the script in script
+            order: at most 100, then one saying checking stopped.
           items:
             $ref: "#/components/schemas/ScriptError"
         limit:
@@ -95,7 +97,9 @@ components:
       properties:
         name:
           type: string
-          description: max_patches, max_surfaces, max_pixels, max_samples or max_script_bytes.
+          description: |
+            max_patches, max_surfaces, max_pixels, max_samples, max_script_bytes,
+            max_variable_bytes or max_expanded_bytes.
         value:
           type: integer
     Progress:
