@@ -52,6 +52,14 @@ pub struct ServeArgs {
     /// Runs a job gets (each lost node costs one) before it is failed.
     #[arg(long, default_value_t = 3, env = "GNRAD_MAX_ATTEMPTS")]
     pub max_attempts: u32,
+    /// Event streams (GET /v1/jobs/{id}/events) open at once; more get 503.
+    #[arg(long, default_value_t = Config::default().max_event_streams, env = "GNRAD_MAX_EVENT_STREAMS")]
+    pub max_event_streams: usize,
+    /// Nice levels (0 to 19) the solver threads run below the HTTP server, so that status
+    /// polls stay quick while every core solves; 0 leaves them at the same priority.
+    #[arg(long, default_value_t = Config::default().solver_nice, env = "GNRAD_SOLVER_NICE",
+          value_parser = clap::value_parser!(u32).range(0..=19))]
+    pub solver_nice: u32,
 }
 
 impl ServeArgs {
@@ -78,6 +86,8 @@ impl ServeArgs {
             node_id: self.node_id.clone().unwrap_or_else(|| service::default_node_id(self.addr.port())),
             lease: std::time::Duration::from_secs(self.lease_seconds.max(1)),
             max_attempts: self.max_attempts.max(1),
+            max_event_streams: self.max_event_streams,
+            solver_nice: self.solver_nice,
             ..defaults
         })
     }

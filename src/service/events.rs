@@ -1,6 +1,7 @@
 //! Server-Sent Events for one job: `status` (the whole job, on connect and on every
-//! status change), `progress` and `frame`; the stream ends after the final status, and
-//! when the server shuts down.
+//! status change), `progress` and `frame`; the stream ends after the final status, when
+//! the job is deleted, and when the server shuts down. Streams follow the job's live
+//! view ([`feeds`](super::feeds)), so they cost no store reads of their own.
 
 use std::convert::Infallible;
 use std::sync::Arc;
@@ -9,25 +10,52 @@ use std::time::Duration;
 use axum::extract::{Path, State};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use futures_util::stream::{self, Stream, StreamExt};
-use serde::Serialize;
-use tokio::sync::watch;
+use tokio::sync::{watch, OwnedSemaphorePermit};
 
+use super::feeds::{to_json, Feeds, JobView, Snapshot};
 use super::problem::ApiError;
-use super::wire::{FrameJson, JobJson, ProgressEvent};
+use super::wire::FrameJson;
 use super::Shared;
-use crate::store::{JobId, JobRecord, Status};
+use crate::store::{JobId, Status};
 
-/// How often a stream re-reads its job when nothing on this node changed it.
-const REREAD: Duration = Duration::from_secs(1);
+/// One event of a job's stream: its name and its data (JSON).
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobEvent {
+    pub name: &'static str,
+    pub data: Arc<str>,
+}
+
+pub async fn stream(
+    State(shared): State<Arc<Shared>>,
+    Path(id): Path<String>,
+) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
+    let id = uuid::Uuid::parse_str(&id).map_err(|_| ApiError::NotFound)?;
+    let events = follow(&shared.feeds, id).await?;
+    let events = events.map(|e| Ok(Event::default().event(e.name).data(&*e.data)));
+    Ok(Sse::new(events).keep_alive(KeepAlive::new().interval(Duration::from_secs(15))))
+}
+
+/// The job's events from now on, holding one of the `max_event_streams` places until
+/// the stream is dropped or ends: `TooManyStreams` when none is free, `NotFound` when
+/// there is no such job.
+pub async fn follow(feeds: &Feeds, id: JobId) -> Result<impl Stream<Item = JobEvent>, ApiError> {
+    let place = feeds.admit()?;
+    let view = feeds.follow(id).await?;
+    let cursor = Cursor { view, shutdown: feeds.shutdown(), sent: None, done: false, _place: place };
+    Ok(stream::unfold(cursor, |mut c| async move {
+        let batch = c.next_batch().await?;
+        Some((stream::iter(batch), c))
+    })
+    .flatten())
+}
 
 struct Cursor {
-    shared: Arc<Shared>,
-    id: JobId,
-    changed: watch::Receiver<u64>,
+    view: watch::Receiver<Snapshot>,
     shutdown: watch::Receiver<bool>,
     /// What this client has been sent: `None` before the first event.
     sent: Option<Sent>,
     done: bool,
+    _place: OwnedSemaphorePermit,
 }
 
 struct Sent {
@@ -37,89 +65,55 @@ struct Sent {
     shots: u64,
 }
 
-pub async fn stream(
-    State(shared): State<Arc<Shared>>,
-    Path(id): Path<String>,
-) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
-    let id = uuid::Uuid::parse_str(&id).map_err(|_| ApiError::NotFound)?;
-    let jobs = shared.jobs.clone();
-    let exists =
-        tokio::task::spawn_blocking(move || jobs.get(id)).await.map_err(|e| ApiError::Internal(e.to_string()))??;
-    if exists.is_none() {
-        return Err(ApiError::NotFound);
-    }
-    let changed = shared.jobs.subscribe(id);
-    let shutdown = shared.shutdown.subscribe();
-    let cursor = Cursor { shared, id, changed, shutdown, sent: None, done: false };
-    let events = stream::unfold(cursor, |mut c| async move {
-        let batch = c.next_batch().await?;
-        Some((stream::iter(batch.into_iter().map(Ok)), c))
-    })
-    .flatten();
-    Ok(Sse::new(events).keep_alive(KeepAlive::new().interval(Duration::from_secs(15))))
-}
-
 impl Cursor {
     /// The events since the last batch, waiting for a change if there are none; `None`
     /// when the stream is over.
-    async fn next_batch(&mut self) -> Option<Vec<Event>> {
+    async fn next_batch(&mut self) -> Option<Vec<JobEvent>> {
         loop {
             if self.done || *self.shutdown.borrow() {
                 return None;
             }
-            if self.sent.is_some() {
-                // Woken by this node's changes; re-read anyway now and then, for
-                // changes made through other nodes sharing the database.
+            let first = self.sent.is_none() && matches!(*self.view.borrow(), Snapshot::Job(_));
+            if !first {
                 tokio::select! {
-                    changed = self.changed.changed() => {
+                    changed = self.view.changed() => {
                         if changed.is_err() {
-                            return None; // the job was deleted
+                            return None; // the view ended: shutdown
                         }
                     }
-                    _ = tokio::time::sleep(REREAD) => {}
                     _ = self.shutdown.changed() => return None,
                 }
             }
-            self.changed.borrow_and_update();
-            let (jobs, id) = (self.shared.jobs.clone(), self.id);
-            let record = match tokio::task::spawn_blocking(move || jobs.get(id)).await {
-                Ok(Ok(Some(record))) => record,
-                Ok(Ok(None)) | Err(_) => return None,
-                Ok(Err(e)) => {
-                    tracing::warn!(job = %id, "event stream cannot read the job: {e}");
-                    tokio::select! {
-                        _ = tokio::time::sleep(REREAD) => continue,
-                        _ = self.shutdown.changed() => return None,
-                    }
-                }
+            let job = match &*self.view.borrow_and_update() {
+                Snapshot::Job(job) => job.clone(),
+                Snapshot::Pending => continue,
+                Snapshot::Gone | Snapshot::Unreadable(_) => return None,
             };
-            let batch = self.diff(&record);
+            let batch = self.diff(&job);
             if !batch.is_empty() {
                 return Some(batch);
             }
         }
     }
 
-    fn diff(&mut self, r: &JobRecord) -> Vec<Event> {
-        let job = JobJson::new(r);
+    fn diff(&mut self, job: &JobView) -> Vec<JobEvent> {
+        let r = &job.record;
         let mut out = Vec::new();
         match &self.sent {
             // On connect, the whole job (its frames and progress included).
-            None => out.push(json_event("status", &job)),
+            None => out.push(JobEvent { name: "status", data: job.status_json() }),
             Some(sent) => {
                 // A rerun (after a lost node) starts its frames over.
                 let last = sent.last_frame.filter(|last| r.frames.last().is_some_and(|f| f >= last));
+                let base = format!("/v1/jobs/{}", r.id);
                 for &shot in r.frames.iter().filter(|&&shot| last.is_none_or(|last| shot > last)) {
-                    out.push(json_event("frame", &FrameJson::new(&job.links.this, shot)));
+                    out.push(JobEvent { name: "frame", data: to_json(&FrameJson::new(&base, shot)) });
                 }
                 if r.progress.shots != sent.shots && r.status == Status::Running {
-                    out.push(json_event(
-                        "progress",
-                        &ProgressEvent { status: r.status.as_str(), progress: &job.progress },
-                    ));
+                    out.push(JobEvent { name: "progress", data: job.progress_json() });
                 }
                 if sent.status != r.status {
-                    out.push(json_event("status", &job));
+                    out.push(JobEvent { name: "status", data: job.status_json() });
                 }
             }
         }
@@ -128,9 +122,4 @@ impl Cursor {
         self.done = r.status.is_terminal();
         out
     }
-}
-
-fn json_event(name: &str, value: &impl Serialize) -> Event {
-    let data = serde_json::to_string(value).unwrap_or_else(|_| "{}".to_string());
-    Event::default().event(name).data(data)
 }

@@ -1,6 +1,6 @@
 //! This node's view of the jobs: the durable [`Backend`] (SQLite or PostgreSQL) plus
 //! what only this node knows — the cancel tokens and freshest progress of the solves it
-//! runs, the event streams waiting on changes, and its workers' wake-ups.
+//! runs, the change signals the event feeds wait on, and its workers' wake-ups.
 //!
 //! A maintenance thread keeps this node's leases alive (and learns of cancels sent to
 //! other nodes), requeues jobs whose node died, and forgets old finished jobs.
@@ -113,7 +113,7 @@ impl Jobs {
         Run { node: &self.config.node, attempt }
     }
 
-    /// Wakes the job's event streams.
+    /// Wakes the job's event feed ([`feeds`](super::feeds)), which re-reads it.
     fn notify(&self, id: JobId) {
         if let Some(tx) = self.local().watchers.get(&id) {
             tx.send_modify(|v| *v += 1);
@@ -342,11 +342,12 @@ impl Jobs {
         self.solve_seconds.lock().unwrap_or_else(|p| p.into_inner()).clone()
     }
 
-    /// A receiver that changes when this node changes the job (event streams also
-    /// re-read it periodically, for changes made through other nodes).
+    /// A receiver that changes when this node changes the job, and ends when it is
+    /// deleted (event feeds also re-read it periodically, for changes made through other
+    /// nodes).
     pub fn subscribe(&self, id: JobId) -> watch::Receiver<u64> {
         let mut local = self.local();
-        // Forget the senders no stream listens to any more, so they do not pile up.
+        // Forget the senders no feed listens to any more, so they do not pile up.
         local.watchers.retain(|_, tx| tx.receiver_count() > 0);
         local.watchers.entry(id).or_insert_with(|| watch::channel(0).0).subscribe()
     }

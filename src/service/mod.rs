@@ -7,8 +7,10 @@
 
 pub mod api;
 pub mod events;
+pub mod feeds;
 pub mod jobs;
 pub mod metrics;
+pub mod priority;
 pub mod problem;
 pub mod web;
 pub mod wire;
@@ -64,6 +66,10 @@ pub struct Config {
     pub lease: Duration,
     /// Runs a job gets before it is failed.
     pub max_attempts: u32,
+    /// Event streams open at once; more are refused with 503.
+    pub max_event_streams: usize,
+    /// Nice levels the solver threads run below the HTTP runtime (0: the same priority).
+    pub solver_nice: u32,
 }
 
 impl Default for Config {
@@ -83,6 +89,8 @@ impl Default for Config {
             node_id: default_node_id(8080),
             lease: Duration::from_secs(10),
             max_attempts: 3,
+            max_event_streams: 512,
+            solver_nice: 10,
         }
     }
 }
@@ -92,6 +100,8 @@ pub struct Shared {
     pub config: Config,
     pub jobs: Arc<Jobs>,
     pub shutdown: watch::Sender<bool>,
+    /// The jobs' live views that event streams follow, and the bound on open streams.
+    pub feeds: feeds::Feeds,
     /// `api/openapi.yaml` converted once, at start.
     pub openapi_json: String,
 }
@@ -116,13 +126,14 @@ pub async fn serve(
         progress_every: Duration::from_secs(1),
     };
     let jobs = tokio::task::spawn_blocking(move || Jobs::new(backend, jobs_config)).await??;
-    let workers = worker::spawn(config.workers, jobs.clone());
+    let workers = worker::spawn(config.workers, jobs.clone(), config.solver_nice);
     let maintenance = jobs.spawn_maintenance();
     let openapi: serde_json::Value = serde_yaml::from_str(OPENAPI_YAML)?;
     let (shutdown_tx, _) = watch::channel(false);
     let shared = Arc::new(Shared {
         config: config.clone(),
         jobs: jobs.clone(),
+        feeds: feeds::Feeds::new(jobs.clone(), shutdown_tx.subscribe(), config.max_event_streams),
         shutdown: shutdown_tx,
         openapi_json: openapi.to_string(),
     });

@@ -50,6 +50,8 @@ pub enum ApiError {
     BadRequest(String),
     #[error("the server is shutting down")]
     ShuttingDown,
+    #[error("{0} event streams are open, the most this server keeps; try again later")]
+    TooManyStreams(usize),
     #[error("the job store is unavailable: {0}")]
     StoreUnavailable(String),
     #[error("internal error: {0}")]
@@ -73,6 +75,7 @@ impl ApiError {
             ApiError::Unauthorized => "unauthorized",
             ApiError::BadRequest(_) => "bad_request",
             ApiError::ShuttingDown => "shutting_down",
+            ApiError::TooManyStreams(_) => "too_many_streams",
             ApiError::StoreUnavailable(_) => "store_unavailable",
             ApiError::Internal(_) => "internal",
         }
@@ -88,7 +91,9 @@ impl ApiError {
             ApiError::NotFinished(_) | ApiError::AlreadyFinished(_) | ApiError::StillActive(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
-            ApiError::ShuttingDown | ApiError::StoreUnavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::ShuttingDown | ApiError::StoreUnavailable(_) | ApiError::TooManyStreams(_) => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -169,7 +174,7 @@ impl IntoResponse for ApiError {
         let headers = response.headers_mut();
         headers.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
         match self {
-            ApiError::QueueFull | ApiError::StoreUnavailable(_) => {
+            ApiError::QueueFull | ApiError::StoreUnavailable(_) | ApiError::TooManyStreams(_) => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
             }
             ApiError::Unauthorized => {

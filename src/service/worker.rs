@@ -10,6 +10,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use super::jobs::{Claim, Jobs};
+use super::priority;
 use crate::export::{EncodeError, OUTPUTS};
 use crate::pipeline::{Pipeline, Stopped, Watch};
 use crate::render::{encode_png_fast, Backlog, Image};
@@ -19,20 +20,32 @@ use crate::store::{JobError, JobProgress, Outcome, Results};
 /// Progress reaches this node's readers at most this often (the database, less often).
 const PROGRESS_EVERY: Duration = Duration::from_millis(100);
 
-/// Starts `count` workers on `jobs`. They run until `jobs.shutdown()`.
-pub fn spawn(count: usize, jobs: Arc<Jobs>) -> Vec<JoinHandle<()>> {
+/// Starts `count` workers on `jobs`, `nice` levels below the calling thread's priority
+/// (0: the same), their solve pools and frame threads too. They run until
+/// `jobs.shutdown()`.
+pub fn spawn(count: usize, jobs: Arc<Jobs>, nice: u32) -> Vec<JoinHandle<()>> {
+    let solver_nice = priority::solver_nice(nice);
+    let lower = move || {
+        if let Some(nice) = solver_nice {
+            priority::lower_current_thread(nice);
+        }
+    };
     (0..count)
         .filter_map(|k| {
             let jobs = jobs.clone();
             std::thread::Builder::new()
                 .name(format!("gnrad-worker-{k}"))
                 .spawn(move || {
+                    // A thread inherits the priority of the one that starts it: a solve's
+                    // frame thread runs lowered too.
+                    lower();
                     // The worker's own solve threads: a solve run inside its pool hands
                     // work between threads it already runs on (from outside, each
                     // parallel step of a shot would be a cold hand-off), and no other
                     // job's work can stall it.
                     let pool = rayon::ThreadPoolBuilder::new()
                         .thread_name(move |t| format!("gnrad-worker-{k}-solve-{t}"))
+                        .start_handler(move |_| lower())
                         .build()
                         .map_err(|e| tracing::warn!("worker {k} solves on the shared pool: {e}"))
                         .ok();
