@@ -54,7 +54,8 @@ components:
             Stable and machine-readable: script_invalid, scene_too_large, body_too_large,
             unsupported_media_type, queue_full, job_not_found, not_found, job_not_finished,
             job_finished, job_active, unauthorized, bad_request, shutting_down,
-            store_unavailable (503, with Retry-After), internal.
+            store_unavailable (503, with Retry-After), too_many_streams (503, with
+            Retry-After), internal.
         errors:
           type: array
           description: For script_invalid and scene_too_large, every error in the script.
@@ -471,8 +472,10 @@ paths:
       description: |
         Events `status` (the whole job; on connect and at every status change),
         `progress` ({status, shots, max_shots, unshot_fraction, fraction, eta_s}) and
-        `frame` ({shot, png, ppm}). The stream ends after the final status, or when the
-        server shuts down.
+        `frame` ({shot, png, ppm}). The stream ends after the final status, when the job
+        is deleted, or when the server shuts down. A server keeps at most
+        `--max-event-streams` streams open (default 512); beyond them a new stream gets
+        503 too_many_streams.
       security:
         - bearer: []
       responses:
@@ -484,6 +487,18 @@ paths:
           $ref: "#/components/responses/Problem"
         "404":
           $ref: "#/components/responses/Problem"
+        "503":
+          description: >-
+            As many event streams are open as the server keeps (too_many_streams), or the
+            job store is unavailable (store_unavailable); retry after `Retry-After` seconds.
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+          content:
+            application/problem+json:
+              schema:
+                $ref: "#/components/schemas/Problem"
   /v1/jobs/{id}/frames/{frame}:
     parameters:
       - $ref: "#/components/parameters/JobId"

@@ -1,50 +1,142 @@
-//! Service benchmark: status-poll latency while every worker is solving, and jobs per
-//! second for a small scene. Runs the real server in-process on 127.0.0.1:0.
+//! Service benchmark, measured from outside: the real `gnrad serve` runs in a process of
+//! its own, and this process is its client.
+//!
+//! 1. Status-poll latency while two workers solve long jobs: 16 concurrent pollers on
+//!    one running job, then the same with 1,000 event streams open on it; once with the
+//!    solver threads at the default `--solver-nice`, once with `--solver-nice 0`. The
+//!    target is a p99 under 20 ms.
+//! 2. Jobs per second for a small scene.
 //!
 //!     cargo bench --bench service
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use common::{finished, job, scene, status_is, submit, wait_for, Server};
+use common::{finished, job, scene, status_is, submit, temp_dir, wait_for, Client, Node};
 use gnrad::service::Config;
 
-const POLLERS: usize = 64;
+const WORKERS: usize = 2;
+const POLLERS: usize = 16;
+const STREAMS: usize = 1000;
 const POLL_FOR: Duration = Duration::from_secs(5);
-
-fn percentile(sorted: &[Duration], p: f64) -> Duration {
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
+const TARGET_P99_MS: f64 = 20.0;
 
 #[tokio::main(flavor = "multi_thread")]
 async fn main() {
-    let data_dir = common::temp_dir("bench");
-    let config = Config { data_dir: data_dir.clone(), ..Config::default() };
-    let workers = config.workers;
-    let server = Server::start(config).await;
-    let cornell = scene("cornell.gn");
-
-    // 1. Every worker busy with a long solve; 64 pollers hammer one job's status.
-    let long = cornell.replace("threshold 0.01", "threshold 0.0000001");
-    let mut busy = Vec::new();
-    for _ in 0..workers {
-        busy.push(submit(&server, &long).await);
+    for nice in [Config::default().solver_nice, 0] {
+        latency_while_solving(nice).await;
     }
-    wait_for(&server, &busy[0], Duration::from_secs(60), status_is("running")).await;
-    let target = Arc::new(format!("/v1/jobs/{}", busy[0]));
+    throughput().await;
+}
+
+/// Starts `gnrad serve` with a fresh data directory.
+async fn start(name: &str, args: &[&str]) -> (Node, std::path::PathBuf) {
+    let data = temp_dir(name);
+    let mut all = vec!["--data", data.to_str().expect("a UTF-8 temporary path")];
+    all.extend_from_slice(args);
+    let args: Vec<String> = all.iter().map(|a| a.to_string()).collect();
+    let name = name.to_string();
+    let node = tokio::task::spawn_blocking(move || {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        Node::start(&name, &args)
+    });
+    (node.await.expect("gnrad starts"), data)
+}
+
+async fn stop(node: Node, data: std::path::PathBuf) {
+    tokio::task::spawn_blocking(move || node.stop()).await.expect("gnrad stops");
+    let _ = std::fs::remove_dir_all(data);
+}
+
+async fn latency_while_solving(nice: u32) {
+    let workers = WORKERS.to_string();
+    let nice_arg = nice.to_string();
+    let streams_arg = (2 * STREAMS).to_string();
+    let args = ["--workers", &workers, "--solver-nice", &nice_arg, "--max-event-streams", &streams_arg];
+    let (node, data) = start("bench-latency", &args).await;
+    let base = node.base.clone();
+    let long = scene("cornell.gn").replace("threshold 0.01", "threshold 0.0000001");
+    let mut busy = Vec::new();
+    for _ in 0..WORKERS {
+        busy.push(submit(&base, &long).await);
+    }
+    for id in &busy {
+        wait_for(&base, id, Duration::from_secs(60), status_is("running")).await;
+    }
+    let target = format!("{base}/v1/jobs/{}", busy[0]);
+    let setting = format!("--solver-nice {nice}");
+
+    let quiet = poll(&target).await;
+    report(&format!("{WORKERS} workers solving, {setting}"), &quiet);
+
+    let events = Arc::new(AtomicU64::new(0));
+    let streams = open_streams(&format!("{target}/events"), &events).await;
+    let before = events.load(Ordering::Relaxed);
+    let start = Instant::now();
+    let loaded = poll(&target).await;
+    let rate = (events.load(Ordering::Relaxed) - before) as f64 / start.elapsed().as_secs_f64();
+    report(
+        &format!("{WORKERS} workers solving, {STREAMS} event streams open ({rate:.0} events/s), {setting}"),
+        &loaded,
+    );
+
+    for stream in streams {
+        stream.abort();
+    }
+    for id in &busy {
+        let _ = Client::new().post(format!("{base}/v1/jobs/{id}/cancel")).send().await;
+    }
+    stop(node, data).await;
+}
+
+/// `STREAMS` clients following `url`, each counting the events it reads into `events`;
+/// returns once every one has had its first event.
+async fn open_streams(url: &str, events: &Arc<AtomicU64>) -> Vec<tokio::task::JoinHandle<()>> {
+    let connected = Arc::new(AtomicU64::new(0));
+    let streams: Vec<_> = (0..STREAMS)
+        .map(|_| {
+            let (url, events, connected) = (url.to_string(), events.clone(), connected.clone());
+            tokio::spawn(async move {
+                let r = Client::new().get(url).send().await.expect("the event stream opens");
+                assert_eq!(r.status(), 200, "an event stream was refused");
+                let mut stream = r.events();
+                let mut first = true;
+                while let Ok(Some(_)) = stream.next_event(Duration::from_secs(60)).await {
+                    if std::mem::take(&mut first) {
+                        connected.fetch_add(1, Ordering::Relaxed);
+                    }
+                    events.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+        })
+        .collect();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while connected.load(Ordering::Relaxed) < STREAMS as u64 {
+        assert!(Instant::now() < deadline, "{} of {STREAMS} streams connected", connected.load(Ordering::Relaxed));
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    streams
+}
+
+/// `POLLERS` clients, each on a keep-alive connection of its own, GETting `url` in a
+/// loop for `POLL_FOR`: every request's latency, sorted.
+async fn poll(url: &str) -> Vec<Duration> {
     let start = Instant::now();
     let pollers: Vec<_> = (0..POLLERS)
         .map(|_| {
-            let (client, url, target) = (server.client.clone(), server.url(""), target.clone());
+            let url = url.to_string();
             tokio::spawn(async move {
+                let client = Client::new();
                 let mut latencies = Vec::new();
                 while start.elapsed() < POLL_FOR {
                     let t = Instant::now();
-                    let r = client.get(format!("{url}{target}")).send().await.unwrap();
-                    let _ = r.bytes().await.unwrap();
+                    let r = client.get(url.clone()).send().await.expect("the status poll answers");
+                    assert_eq!(r.status(), 200);
+                    r.bytes().await.expect("a status body");
                     latencies.push(t.elapsed());
                 }
                 latencies
@@ -53,37 +145,56 @@ async fn main() {
         .collect();
     let mut all = Vec::new();
     for p in pollers {
-        all.extend(p.await.unwrap());
+        all.extend(p.await.expect("a poller"));
     }
     all.sort();
-    println!(
-        "poll GET /v1/jobs/{{id}} with {workers} workers solving, {POLLERS} pollers: {} requests in {:.1} s ({:.0}/s), p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-        all.len(),
-        POLL_FOR.as_secs_f64(),
-        all.len() as f64 / POLL_FOR.as_secs_f64(),
-        percentile(&all, 0.5).as_secs_f64() * 1e3,
-        percentile(&all, 0.99).as_secs_f64() * 1e3,
-        all.last().unwrap().as_secs_f64() * 1e3
-    );
-    for id in &busy {
-        server.post(&format!("/v1/jobs/{id}/cancel")).send().await.unwrap();
-    }
+    all
+}
 
-    // 2. Throughput: many small jobs (the two-patch scene, 1 x 1 + 3 x 3 patches, 64 x 64).
+fn percentile(sorted: &[Duration], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize].as_secs_f64() * 1e3
+}
+
+fn load() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map_or_else(|_| "?".into(), |l| l.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+}
+
+fn report(what: &str, latencies: &[Duration]) {
+    let p99 = percentile(latencies, 0.99);
+    println!(
+        "poll GET /v1/jobs/{{id}}, {POLLERS} pollers, {what}: {} requests in {:.0} s, p50 {:.2} ms, p99 {p99:.2} ms{}, max {:.2} ms (load {})",
+        latencies.len(),
+        POLL_FOR.as_secs_f64(),
+        percentile(latencies, 0.5),
+        if p99 < TARGET_P99_MS { "" } else { " (over the 20 ms target)" },
+        percentile(latencies, 1.0),
+        load()
+    );
+}
+
+/// Many small jobs (the two-patch scene, 1 x 1 + 3 x 3 patches, 64 x 64) through every
+/// worker.
+async fn throughput() {
+    let (node, data) = start("bench-throughput", &[]).await;
+    let base = node.base.clone();
     let small = scene("twopatch.gn").replace("subdivide 9 9", "subdivide 3 3").replace("size 101 101", "size 64 64");
     let n = 200;
     let start = Instant::now();
     let mut ids = Vec::new();
     for _ in 0..n {
-        ids.push(submit(&server, &small).await);
+        ids.push(submit(&base, &small).await);
     }
     for id in &ids {
-        while !finished(&job(&server, id).await) {
+        while !finished(&job(&base, id).await) {
             tokio::time::sleep(Duration::from_millis(2)).await;
         }
     }
     let s = start.elapsed().as_secs_f64();
-    println!("throughput: {n} small jobs submitted and finished in {s:.2} s: {:.0} jobs/s", n as f64 / s);
-    server.stop().await;
-    let _ = std::fs::remove_dir_all(data_dir);
+    println!(
+        "throughput: {n} small jobs submitted and finished in {s:.2} s: {:.0} jobs/s (load {})",
+        n as f64 / s,
+        load()
+    );
+    stop(node, data).await;
 }

@@ -57,8 +57,12 @@ pub struct ServeArgs {
     pub max_event_streams: usize,
     /// Nice levels (0 to 19) the solver threads run below the HTTP server, so that status
     /// polls stay quick while every core solves; 0 leaves them at the same priority.
-    #[arg(long, default_value_t = Config::default().solver_nice, env = "GNRAD_SOLVER_NICE",
-          value_parser = clap::value_parser!(u32).range(0..=19))]
+    #[arg(
+        long,
+        default_value_t = Config::default().solver_nice,
+        env = "GNRAD_SOLVER_NICE",
+        value_parser = clap::value_parser!(u32).range(0..=19)
+    )]
     pub solver_nice: u32,
 }
 
