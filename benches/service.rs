@@ -70,14 +70,15 @@ async fn latency_while_solving(nice: u32) {
     let target = format!("{base}/v1/jobs/{}", busy[0]);
     let setting = format!("--solver-nice {nice}");
 
-    let quiet = poll(&target).await;
+    let pid = node.pid();
+    let quiet = poll(&target, pid).await;
     report(&format!("{WORKERS} workers solving, {setting}"), &quiet);
 
     let events = Arc::new(AtomicU64::new(0));
     let streams = open_streams(&format!("{target}/events"), &events).await;
     let before = events.load(Ordering::Relaxed);
     let start = Instant::now();
-    let loaded = poll(&target).await;
+    let loaded = poll(&target, pid).await;
     let rate = (events.load(Ordering::Relaxed) - before) as f64 / start.elapsed().as_secs_f64();
     report(
         &format!("{WORKERS} workers solving, {STREAMS} event streams open ({rate:.0} events/s), {setting}"),
@@ -122,9 +123,17 @@ async fn open_streams(url: &str, events: &Arc<AtomicU64>) -> Vec<tokio::task::Jo
     streams
 }
 
+/// What a run of pollers measured: every request's latency, sorted, and the CPU time
+/// the server (process `pid`) and this client used meanwhile.
+struct Polls {
+    latencies: Vec<Duration>,
+    cpu: Cpu,
+}
+
 /// `POLLERS` clients, each on a keep-alive connection of its own, GETting `url` in a
-/// loop for `POLL_FOR`: every request's latency, sorted.
-async fn poll(url: &str) -> Vec<Duration> {
+/// loop for `POLL_FOR`.
+async fn poll(url: &str, pid: u32) -> Polls {
+    let before = Cpu::now(pid);
     let start = Instant::now();
     let pollers: Vec<_> = (0..POLLERS)
         .map(|_| {
@@ -148,7 +157,58 @@ async fn poll(url: &str) -> Vec<Duration> {
         all.extend(p.await.expect("a poller"));
     }
     all.sort();
-    all
+    Polls { latencies: all, cpu: Cpu::now(pid).since(before) }
+}
+
+/// CPU seconds used by the server's solver threads (its workers, their solve pools and
+/// frame threads), by the rest of the server (the HTTP runtime, store reads, logging), and
+/// by this client.
+#[derive(Clone, Copy, Default)]
+struct Cpu {
+    solver: f64,
+    http: f64,
+    client: f64,
+}
+
+impl Cpu {
+    fn now(pid: u32) -> Cpu {
+        let mut cpu = Cpu { client: thread_cpu("/proc/self/stat").unwrap_or(0.0), ..Cpu::default() };
+        for task in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+            let name = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+            let used = thread_cpu(&task.path().join("stat").to_string_lossy()).unwrap_or(0.0);
+            if name.starts_with("gnrad-worker") || name.trim() == "gnrad-frames" {
+                cpu.solver += used;
+            } else {
+                cpu.http += used;
+            }
+        }
+        cpu
+    }
+
+    fn since(self, before: Cpu) -> Cpu {
+        Cpu { solver: self.solver - before.solver, http: self.http - before.http, client: self.client - before.client }
+    }
+}
+
+/// User and system CPU seconds in a `stat` file of /proc (fields 14 and 15).
+fn thread_cpu(stat: &str) -> Option<f64> {
+    let stat = std::fs::read_to_string(stat).ok()?;
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / clock_ticks())
+}
+
+fn clock_ticks() -> f64 {
+    #[cfg(unix)]
+    // SAFETY: sysconf reads a constant of the system.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    #[cfg(not(unix))]
+    let ticks = 100;
+    if ticks > 0 {
+        ticks as f64
+    } else {
+        100.0
+    }
 }
 
 fn percentile(sorted: &[Duration], p: f64) -> f64 {
@@ -160,15 +220,21 @@ fn load() -> String {
         .map_or_else(|_| "?".into(), |l| l.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
 }
 
-fn report(what: &str, latencies: &[Duration]) {
+fn report(what: &str, polls: &Polls) {
+    let latencies = &polls.latencies;
     let p99 = percentile(latencies, 0.99);
+    let share = |seconds: f64| 100.0 * seconds / POLL_FOR.as_secs_f64();
     println!(
-        "poll GET /v1/jobs/{{id}}, {POLLERS} pollers, {what}: {} requests in {:.0} s, p50 {:.2} ms, p99 {p99:.2} ms{}, max {:.2} ms (load {})",
+        "poll GET /v1/jobs/{{id}}, {POLLERS} pollers, {what}: {} requests in {:.0} s, p50 {:.2} ms, p99 {p99:.2} ms{}, max {:.2} ms; \
+         CPU (% of a core): server HTTP {:.0}, solvers {:.0}, this client {:.0}; load {}",
         latencies.len(),
         POLL_FOR.as_secs_f64(),
         percentile(latencies, 0.5),
         if p99 < TARGET_P99_MS { "" } else { " (over the 20 ms target)" },
         percentile(latencies, 1.0),
+        share(polls.cpu.http),
+        share(polls.cpu.solver),
+        share(polls.cpu.client),
         load()
     );
 }

@@ -43,6 +43,11 @@ impl Node {
         Node { base: format!("http://{addr}"), child, name: name.to_string() }
     }
 
+    /// The process id of the node.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// `kill -9`: no shutdown, no cleanup.
     pub fn kill(mut self) {
         let _ = self.child.kill();
