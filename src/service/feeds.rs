@@ -123,8 +123,13 @@ impl Feeds {
                     let (view, receiver) = watch::channel(Snapshot::Pending);
                     let view = Arc::new(view);
                     views.insert(id, view.clone());
-                    let (jobs, views, reads) = (self.jobs.clone(), self.views.clone(), self.reads.clone());
-                    let refresher = Refresher { jobs, id, view, views, reads };
+                    let refresher = Refresher {
+                        jobs: self.jobs.clone(),
+                        id,
+                        view,
+                        views: self.views.clone(),
+                        reads: self.reads.clone(),
+                    };
                     tokio::spawn(refresher.run(self.shutdown.clone()));
                     receiver
                 }
