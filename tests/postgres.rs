@@ -93,6 +93,43 @@ async fn two_nodes_share_the_queue_and_survive_a_node_dying() {
     survivor.stop();
 }
 
+/// Event streams re-read their job once a second, for changes made through other nodes.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_event_stream_follows_a_job_that_another_node_runs() {
+    let made = tokio::task::spawn_blocking(|| fresh_database("an_event_stream_follows")).await.unwrap();
+    let Some(url) = made else { return };
+    let (a, b) = (node("node-a", &url), node("node-b", &url));
+    let id = submit(&a.base, &endless_scene()).await;
+    let j = wait_for(&a.base, &id, Duration::from_secs(60), |j| j["status"] == "running").await;
+    let (running, other) = if j["node"] == "node-a" { (&a, &b) } else { (&b, &a) };
+    let r = client().get(format!("{}/v1/jobs/{id}/events", other.base)).send().await.unwrap();
+    let mut events = r.events();
+    let first = events.next_event(Duration::from_secs(10)).await.unwrap().expect("a first event");
+    assert_eq!((first.name.as_str(), first.json()["status"].as_str()), ("status", Some("running")));
+    // Progress, as the running node stores it (about once a second).
+    let mut shots = Vec::new();
+    while shots.len() < 2 {
+        let event = events.next_event(Duration::from_secs(10)).await.unwrap().expect("progress");
+        if event.name == "progress" {
+            shots.push(event.json()["shots"].as_u64().unwrap());
+        }
+    }
+    assert!(shots[0] < shots[1], "{shots:?}");
+    // Cancelled through the running node: the final status, then the end.
+    client().post(format!("{}/v1/jobs/{id}/cancel", running.base)).send().await.unwrap();
+    let last = loop {
+        match events.next_event(Duration::from_secs(20)).await.unwrap() {
+            Some(event) if event.name == "status" => break event.json(),
+            Some(_) => {}
+            None => panic!("the stream ended without the final status"),
+        }
+    };
+    assert_eq!(last["status"], "canceled", "{last}");
+    assert!(events.next_event(Duration::from_secs(10)).await.unwrap().is_none(), "the stream ends");
+    a.stop();
+    b.stop();
+}
+
 /// A TCP relay to the database that the test can cut and restore, to play the
 /// database going away and coming back.
 struct Relay {
