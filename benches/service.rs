@@ -2,9 +2,10 @@
 //! its own, and this process is its client.
 //!
 //! 1. Status-poll latency while two workers solve long jobs: 16 concurrent pollers on
-//!    one running job, then the same with 1,000 event streams open on it; once with the
-//!    solver threads at the default `--solver-nice`, once with `--solver-nice 0`. The
-//!    target is a p99 under 20 ms.
+//!    one running job, then the same with 1,000 event streams open on it (read by a
+//!    second process, this bench run again as their client); once with the solver
+//!    threads at the default `--solver-nice`, once with `--solver-nice 0`. The target is
+//!    a p99 under 20 ms.
 //! 2. Jobs per second for a small scene.
 //!
 //!     cargo bench --bench service
@@ -12,8 +13,10 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 use common::{finished, job, scene, status_is, submit, temp_dir, wait_for, Client, Node};
@@ -24,9 +27,14 @@ const POLLERS: usize = 16;
 const STREAMS: usize = 1000;
 const POLL_FOR: Duration = Duration::from_secs(5);
 const TARGET_P99_MS: f64 = 20.0;
+/// Set to an event-stream URL, the bench is the stream clients' process instead.
+const STREAM_CLIENTS: &str = "GNRAD_BENCH_STREAM_CLIENTS";
 
 #[tokio::main(flavor = "multi_thread")]
 async fn main() {
+    if let Ok(url) = std::env::var(STREAM_CLIENTS) {
+        return stream_clients(&url).await;
+    }
     for nice in [Config::default().solver_nice, 0] {
         latency_while_solving(nice).await;
     }
@@ -74,24 +82,90 @@ async fn latency_while_solving(nice: u32) {
     let quiet = poll(&target, pid).await;
     report(&format!("{WORKERS} workers solving, {setting}"), &quiet);
 
-    let events = Arc::new(AtomicU64::new(0));
-    let streams = open_streams(&format!("{target}/events"), &events).await;
-    let before = events.load(Ordering::Relaxed);
+    let streams = StreamClients::start(&format!("{target}/events"));
+    let before = streams.events();
     let start = Instant::now();
-    let loaded = poll(&target, pid).await;
-    let rate = (events.load(Ordering::Relaxed) - before) as f64 / start.elapsed().as_secs_f64();
+    let mut loaded = poll(&target, pid).await;
+    let rate = (streams.events() - before) as f64 / start.elapsed().as_secs_f64();
+    loaded.cpu.streams = Some(process_cpu(streams.child.id()) - streams.cpu_at_start);
     report(
         &format!("{WORKERS} workers solving, {STREAMS} event streams open ({rate:.0} events/s), {setting}"),
         &loaded,
     );
+    streams.stop();
 
-    for stream in streams {
-        stream.abort();
-    }
     for id in &busy {
         let _ = Client::new().post(format!("{base}/v1/jobs/{id}/cancel")).send().await;
     }
     stop(node, data).await;
+}
+
+/// The process of the event streams' clients.
+struct StreamClients {
+    child: Child,
+    /// Events its clients have read, as it last said.
+    events: Arc<AtomicU64>,
+    cpu_at_start: f64,
+}
+
+impl StreamClients {
+    /// Starts `STREAMS` clients following `url`, in a process of their own; returns once
+    /// each has had its first event.
+    fn start(url: &str) -> StreamClients {
+        let exe = std::env::current_exe().expect("the bench's own path");
+        let mut child = Command::new(exe)
+            .env(STREAM_CLIENTS, url)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("the stream clients start");
+        let stdout = child.stdout.take().expect("stdout is piped");
+        let (events, (connected, ready)) = (Arc::new(AtomicU64::new(0)), mpsc::channel());
+        let counted = events.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                match line.strip_prefix("events ") {
+                    Some(n) => counted.store(n.parse().unwrap_or(0), Ordering::Relaxed),
+                    None if line == "connected" => {
+                        let _ = connected.send(());
+                    }
+                    None => println!("{line}"),
+                }
+            }
+        });
+        ready.recv_timeout(Duration::from_secs(120)).expect("the event streams open");
+        let cpu_at_start = process_cpu(child.id());
+        StreamClients { child, events, cpu_at_start }
+    }
+
+    fn events(&self) -> u64 {
+        self.events.load(Ordering::Relaxed)
+    }
+
+    /// Closes its stdin, on which it ends, and waits for it.
+    fn stop(mut self) {
+        drop(self.child.stdin.take());
+        let _ = self.child.wait();
+    }
+}
+
+/// The stream clients' process: `STREAMS` clients following `url`. Says `connected` once
+/// each has had its first event, then every 100 ms `events N`, the events read so far;
+/// ends when its stdin closes.
+async fn stream_clients(url: &str) {
+    let events = Arc::new(AtomicU64::new(0));
+    let _streams = open_streams(url, &events).await;
+    println!("connected");
+    tokio::task::spawn_blocking(|| {
+        let mut rest = Vec::new();
+        let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut rest);
+        std::process::exit(0);
+    });
+    loop {
+        println!("events {}", events.load(Ordering::Relaxed));
+        let _ = std::io::stdout().flush();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
 }
 
 /// `STREAMS` clients following `url`, each counting the events it reads into `events`;
@@ -161,13 +235,14 @@ async fn poll(url: &str, pid: u32) -> Polls {
 }
 
 /// CPU seconds used by the server's solver threads (its workers, their solve pools and
-/// frame threads), by the rest of the server (the HTTP runtime, store reads, logging), and
-/// by this client.
+/// frame threads), by the rest of the server (the HTTP runtime, store reads, logging), by
+/// the pollers (this process), and by the stream clients' process, if any.
 #[derive(Clone, Copy, Default)]
 struct Cpu {
     solver: f64,
     http: f64,
     client: f64,
+    streams: Option<f64>,
 }
 
 impl Cpu {
@@ -186,8 +261,18 @@ impl Cpu {
     }
 
     fn since(self, before: Cpu) -> Cpu {
-        Cpu { solver: self.solver - before.solver, http: self.http - before.http, client: self.client - before.client }
+        Cpu {
+            solver: self.solver - before.solver,
+            http: self.http - before.http,
+            client: self.client - before.client,
+            streams: None,
+        }
     }
+}
+
+/// CPU seconds process `pid` has used.
+fn process_cpu(pid: u32) -> f64 {
+    thread_cpu(&format!("/proc/{pid}/stat")).unwrap_or(0.0)
 }
 
 /// User and system CPU seconds in a `stat` file of /proc (fields 14 and 15).
@@ -226,7 +311,7 @@ fn report(what: &str, polls: &Polls) {
     let share = |seconds: f64| 100.0 * seconds / POLL_FOR.as_secs_f64();
     println!(
         "poll GET /v1/jobs/{{id}}, {POLLERS} pollers, {what}: {} requests in {:.0} s, p50 {:.2} ms, p99 {p99:.2} ms{}, max {:.2} ms; \
-         CPU (% of a core): server HTTP {:.0}, solvers {:.0}, this client {:.0}; load {}",
+         CPU (% of a core): server HTTP {:.0}, solvers {:.0}, pollers {:.0}{}; load {}",
         latencies.len(),
         POLL_FOR.as_secs_f64(),
         percentile(latencies, 0.5),
@@ -235,6 +320,7 @@ fn report(what: &str, polls: &Polls) {
         share(polls.cpu.http),
         share(polls.cpu.solver),
         share(polls.cpu.client),
+        polls.cpu.streams.map_or_else(String::new, |s| format!(", stream clients {:.0}", share(s))),
         load()
     );
 }

@@ -105,9 +105,10 @@ impl Cursor {
             Some(sent) => {
                 // A rerun (after a lost node) starts its frames over.
                 let last = sent.last_frame.filter(|last| r.frames.last().is_some_and(|f| f >= last));
-                let base = format!("/v1/jobs/{}", r.id);
+                let mut base = None;
                 for &shot in r.frames.iter().filter(|&&shot| last.is_none_or(|last| shot > last)) {
-                    out.push(JobEvent { name: "frame", data: to_json(&FrameJson::new(&base, shot)) });
+                    let base = base.get_or_insert_with(|| format!("/v1/jobs/{}", r.id));
+                    out.push(JobEvent { name: "frame", data: to_json(&FrameJson::new(base, shot)) });
                 }
                 if r.progress.shots != sent.shots && r.status == Status::Running {
                     out.push(JobEvent { name: "progress", data: job.progress_json() });
