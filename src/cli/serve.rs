@@ -81,6 +81,18 @@ pub struct ServeArgs {
     #[arg(long, value_name = "SECONDS", default_value_t = Config::default().shutdown_timeout.as_secs(),
           env = "GNRAD_SHUTDOWN_TIMEOUT")]
     pub shutdown_timeout: u64,
+    /// Event streams (GET /v1/jobs/{id}/events) open at once; more get 503.
+    #[arg(long, default_value_t = Config::default().max_event_streams, env = "GNRAD_MAX_EVENT_STREAMS")]
+    pub max_event_streams: usize,
+    /// Nice levels (0 to 19) the solver threads run below the HTTP server, so that status
+    /// polls stay quick while every core solves; 0 leaves them at the same priority.
+    #[arg(
+        long,
+        default_value_t = Config::default().solver_nice,
+        env = "GNRAD_SOLVER_NICE",
+        value_parser = clap::value_parser!(u32).range(0..=19)
+    )]
+    pub solver_nice: u32,
 }
 
 impl ServeArgs {
@@ -120,6 +132,8 @@ impl ServeArgs {
             body_timeout: Duration::from_secs(self.body_timeout),
             idle_timeout: Duration::from_secs(self.idle_timeout),
             shutdown_timeout: Duration::from_secs(self.shutdown_timeout),
+            max_event_streams: self.max_event_streams,
+            solver_nice: self.solver_nice,
             ..defaults
         })
     }

@@ -12,10 +12,12 @@ pub mod api;
 pub mod body;
 pub mod connection;
 pub mod events;
+pub mod feeds;
 pub mod health;
 pub mod jobs;
 pub mod listener;
 pub mod metrics;
+pub mod priority;
 pub mod problem;
 pub mod web;
 pub mod wire;
@@ -81,6 +83,10 @@ pub struct Config {
     pub idle_timeout: Duration,
     /// Graceful shutdown's deadline: then open connections are closed and solves not waited for.
     pub shutdown_timeout: Duration,
+    /// Event streams open at once; more are refused with 503.
+    pub max_event_streams: usize,
+    /// Nice levels the solver threads run below the HTTP runtime (0: the same priority).
+    pub solver_nice: u32,
 }
 
 impl Default for Config {
@@ -105,6 +111,8 @@ impl Default for Config {
             body_timeout: Duration::from_secs(30),
             idle_timeout: Duration::from_secs(60),
             shutdown_timeout: Duration::from_secs(10),
+            max_event_streams: 512,
+            solver_nice: 10,
         }
     }
 }
@@ -114,6 +122,8 @@ pub struct Shared {
     pub config: Config,
     pub jobs: Arc<Jobs>,
     pub shutdown: watch::Sender<bool>,
+    /// The jobs' live views that event streams follow, and the bound on open streams.
+    pub feeds: feeds::Feeds,
     /// `api/openapi.yaml` converted once, at start.
     pub openapi_json: String,
     /// The readiness probe's latest answer, for `/readyz`.
@@ -141,13 +151,14 @@ pub async fn serve(
         progress_every: Duration::from_secs(1),
     };
     let jobs = tokio::task::spawn_blocking(move || Jobs::new(backend, jobs_config)).await??;
-    let workers_done = workers_stopped(worker::spawn(config.workers, jobs.clone()));
+    let workers_done = workers_stopped(worker::spawn(config.workers, jobs.clone(), config.solver_nice));
     let maintenance = jobs.spawn_maintenance();
     let openapi: serde_json::Value = serde_yaml::from_str(OPENAPI_YAML)?;
     let (shutdown_tx, _) = watch::channel(false);
     let shared = Arc::new(Shared {
         config: config.clone(),
         jobs: jobs.clone(),
+        feeds: feeds::Feeds::new(jobs.clone(), shutdown_tx.subscribe(), config.max_event_streams),
         shutdown: shutdown_tx,
         openapi_json: openapi.to_string(),
         readiness: health::Readiness::default(),

@@ -54,6 +54,8 @@ pub enum ApiError {
     ShuttingDown,
     #[error("every connection this server takes is busy with a request; try again shortly")]
     TooManyConnections,
+    #[error("{0} event streams are open, the most this server keeps; try again later")]
+    TooManyStreams(usize),
     #[error("the job store is unavailable: {0}")]
     StoreUnavailable(String),
     /// `/readyz`: this node cannot take and run jobs now.
@@ -82,6 +84,7 @@ impl ApiError {
             ApiError::BadRequest(_) => "bad_request",
             ApiError::ShuttingDown => "shutting_down",
             ApiError::TooManyConnections => "too_many_connections",
+            ApiError::TooManyStreams(_) => "too_many_streams",
             ApiError::StoreUnavailable(_) => "store_unavailable",
             ApiError::NotReady(unready) => unready.reason.code(),
             ApiError::Internal(_) => "internal",
@@ -102,6 +105,7 @@ impl ApiError {
             ApiError::ShuttingDown
             | ApiError::StoreUnavailable(_)
             | ApiError::TooManyConnections
+            | ApiError::TooManyStreams(_)
             | ApiError::NotReady(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -186,7 +190,10 @@ impl IntoResponse for ApiError {
         let headers = response.headers_mut();
         headers.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
         match self {
-            ApiError::QueueFull | ApiError::StoreUnavailable(_) | ApiError::NotReady(_) => {
+            ApiError::QueueFull
+            | ApiError::StoreUnavailable(_)
+            | ApiError::NotReady(_)
+            | ApiError::TooManyStreams(_) => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
             }
             ApiError::TooManyConnections => {
