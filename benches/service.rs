@@ -64,7 +64,18 @@ async fn latency_while_solving(nice: u32) {
     let workers = WORKERS.to_string();
     let nice_arg = nice.to_string();
     let streams_arg = (2 * STREAMS).to_string();
-    let args = ["--workers", &workers, "--solver-nice", &nice_arg, "--max-event-streams", &streams_arg];
+    // Room for every stream and poller on top of the default connection limit's idle share.
+    let connections_arg = (4 * STREAMS).to_string();
+    let args = [
+        "--workers",
+        &workers,
+        "--solver-nice",
+        &nice_arg,
+        "--max-event-streams",
+        &streams_arg,
+        "--max-connections",
+        &connections_arg,
+    ];
     let (node, data) = start("bench-latency", &args).await;
     let base = node.base.clone();
     let long = scene("cornell.gn").replace("threshold 0.01", "threshold 0.0000001");
