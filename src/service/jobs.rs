@@ -2,8 +2,10 @@
 //! what only this node knows — the cancel tokens and freshest progress of the solves it
 //! runs, the event streams waiting on changes, and its workers' wake-ups.
 //!
-//! A maintenance thread keeps this node's leases alive (and learns of cancels sent to
-//! other nodes), requeues jobs whose node died, and forgets old finished jobs.
+//! A maintenance thread keeps this node's leases and its registration (its node id, held
+//! by this process) alive, learns of cancels sent to other nodes, requeues jobs whose
+//! node died, and forgets old finished jobs. Store failures that repeat are logged as
+//! [`Outages`].
 
 use std::collections::HashMap;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -13,11 +15,12 @@ use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
 use super::metrics::Histogram;
+use super::outages::{Operation, Outages};
 use crate::scene::{Limits, Scene};
 use crate::solve::Cancel;
 use crate::store::{
-    Backend, Counts, JobError, JobId, JobProgress, JobRecord, NewJob, Outcome, Results, Run, SceneSummary, Status,
-    StoreError,
+    Backend, Counts, Holder, JobError, JobId, JobProgress, JobRecord, Lease, NewJob, Outcome, Release, Results, Run,
+    SceneSummary, Status, StoreError,
 };
 
 /// How this node uses the store.
@@ -74,6 +77,9 @@ struct Local {
 pub struct Jobs {
     backend: Arc<dyn Backend>,
     config: JobsConfig,
+    /// This process's registration of the node id: random per start.
+    instance: String,
+    outages: Outages,
     local: Mutex<Local>,
     /// Wall time of this node's runs, for `/metrics`.
     solve_seconds: Mutex<Histogram>,
@@ -84,17 +90,31 @@ pub struct Jobs {
 /// How often idle workers look for jobs submitted through other nodes.
 const POLL_QUEUE: Duration = Duration::from_millis(250);
 
+/// A worker whose claim failed waits this long, doubling up to [`CLAIM_RETRY_MAX`].
+const CLAIM_RETRY_MIN: Duration = Duration::from_millis(500);
+const CLAIM_RETRY_MAX: Duration = Duration::from_secs(5);
+
 impl Jobs {
-    /// Starts over after a restart: whatever this node was running when it stopped (or
-    /// was killed) goes back to the queue.
+    /// Takes the node id (refused with [`StoreError::InUse`] while another live process
+    /// holds it, before touching its jobs), then starts over: whatever this node was
+    /// running when it was killed is a lost run, requeued, or failed if that was its
+    /// last attempt.
     pub fn new(backend: Arc<dyn Backend>, config: JobsConfig) -> Result<Arc<Jobs>, StoreError> {
-        let requeued = backend.release_node(&config.node)?;
-        if !requeued.is_empty() {
-            tracing::info!(node = %config.node, jobs = requeued.len(), "requeued the jobs this node was running");
+        let instance = uuid::Uuid::new_v4().to_string();
+        backend.register_node(&config.node, &instance, config.lease)?;
+        match backend.release_node(&config.node, Release::Restart { max_attempts: config.max_attempts }) {
+            Ok(ids) if !ids.is_empty() => {
+                tracing::info!(node = %config.node, jobs = ids.len(), "the jobs this node was running when it stopped were requeued (or failed after their last attempt)")
+            }
+            Ok(_) => {}
+            // Their leases expire, and the maintenance rounds requeue them then.
+            Err(e) => tracing::warn!(node = %config.node, "the jobs this node was running are left for their leases to expire: {e}"),
         }
         Ok(Arc::new(Jobs {
             backend,
             config,
+            instance,
+            outages: Outages::default(),
             local: Mutex::new(Local::default()),
             solve_seconds: Mutex::new(Histogram::default()),
             work: Condvar::new(),
@@ -142,11 +162,16 @@ impl Jobs {
 
     /// Blocks until this node claims a job, or returns `None` once shutting down.
     pub fn claim(&self) -> Option<Claim> {
+        let mut retry = CLAIM_RETRY_MIN;
         loop {
             if self.local().shutting_down {
                 return None;
             }
-            match self.backend.claim(&self.config.node, self.config.lease) {
+            let claimed = self.backend.claim(&self.config.node, self.config.lease);
+            if claimed.is_ok() {
+                self.outages.succeeded(Operation::Claim);
+            }
+            match claimed {
                 Ok(Some(claimed)) => {
                     let id = claimed.record.id;
                     let attempt = claimed.record.attempts;
@@ -201,9 +226,12 @@ impl Jobs {
                     }
                 }
                 Err(e) => {
-                    tracing::warn!("cannot claim jobs: {e}");
+                    self.outages.failed(Operation::Claim, &e);
                     let local = self.local();
-                    let _ = self.work.wait_timeout(local, Duration::from_secs(1));
+                    if !local.shutting_down {
+                        let _ = self.work.wait_timeout(local, retry);
+                    }
+                    retry = (retry * 2).min(CLAIM_RETRY_MAX);
                 }
             }
         }
@@ -373,49 +401,97 @@ impl Jobs {
         self.work.notify_all();
     }
 
-    /// Requeues whatever this node still holds (after its workers stopped).
+    /// Gives back whatever this node still holds (after its workers stopped), at no cost
+    /// to the jobs' attempts, and frees the node id for its next start.
     pub fn release_all(&self) {
-        match self.backend.release_node(&self.config.node) {
+        match self.backend.release_node(&self.config.node, Release::Shutdown) {
             Ok(ids) if !ids.is_empty() => tracing::info!(jobs = ids.len(), "requeued this node's unfinished jobs"),
             Ok(_) => {}
             Err(e) => tracing::warn!("unfinished jobs not requeued ({e}); their leases will expire"),
         }
+        if let Err(e) = self.backend.unregister_node(&self.config.node, &self.instance) {
+            tracing::warn!("the node id stays registered until its lease passes: {e}");
+        }
     }
 
-    /// One round of upkeep: heartbeats for this node's jobs, requeueing of dead nodes'
-    /// jobs, and forgetting old finished jobs.
+    /// One round of upkeep: heartbeats for this node's jobs and its registration,
+    /// requeueing of dead nodes' jobs, and forgetting old finished jobs.
     pub fn maintain(&self) {
         let mine: Vec<(JobId, u32, Cancel)> =
             self.local().running.iter().map(|(id, r)| (*id, r.attempt, r.cancel.clone())).collect();
         for (id, attempt, cancel) in mine {
             match self.backend.heartbeat(id, self.run(attempt), self.config.lease) {
                 Ok(lease) => {
+                    self.outages.succeeded(Operation::Heartbeat);
                     if lease.cancel_requested {
                         cancel.cancel();
                     }
-                    if !lease.held {
-                        tracing::warn!(job = %id, "lease lost to another node; stopping this run");
-                        if let Some(run) = self.local().running.get_mut(&id).filter(|r| r.attempt == attempt) {
-                            run.lost = true;
-                        }
+                    if !lease.held() {
+                        self.lost_lease(id, attempt, &lease);
                         cancel.cancel();
                     }
                 }
-                Err(e) => tracing::warn!(job = %id, "heartbeat failed: {e}"),
+                Err(e) => self.outages.failed(Operation::Heartbeat, &e),
             }
+        }
+        match self.backend.touch_node(&self.config.node, &self.instance) {
+            Ok(true) => self.outages.succeeded(Operation::Register),
+            Ok(false) => self.outages.failed(
+                Operation::Register,
+                &format!(
+                    "another process holds the node id {} (this one was silent for longer than a lease); give one of \
+                     them another --node-id",
+                    self.config.node
+                ),
+            ),
+            Err(e) => self.outages.failed(Operation::Register, &e),
         }
         match self.backend.requeue_expired(self.config.max_attempts) {
             Ok(ids) => {
+                self.outages.succeeded(Operation::Requeue);
                 for id in ids {
                     tracing::info!(job = %id, "a node lost the job; requeued (or failed after its last attempt)");
                     self.notify(id);
                 }
                 self.work.notify_all();
             }
-            Err(e) => tracing::warn!("cannot requeue expired jobs: {e}"),
+            Err(e) => self.outages.failed(Operation::Requeue, &e),
         }
-        if let Err(e) = self.backend.evict_finished(self.config.retain_finished) {
-            tracing::warn!("cannot forget old jobs: {e}");
+        match self.backend.evict_finished(self.config.retain_finished) {
+            Ok(_) => self.outages.succeeded(Operation::Evict),
+            Err(e) => self.outages.failed(Operation::Evict, &e),
+        }
+    }
+
+    /// A heartbeat found that this run no longer holds the job: the run stops, and its
+    /// results will not be stored. Said as it is: lost to another node, rerun here after
+    /// its lease expired, requeued, or (most often: the run finished as the heartbeat
+    /// was sent) simply ended.
+    fn lost_lease(&self, id: JobId, attempt: u32, lease: &Lease) {
+        {
+            let mut local = self.local();
+            let Some(run) = local.running.get_mut(&id).filter(|r| r.attempt == attempt) else {
+                return; // the run ended meanwhile
+            };
+            run.lost = true;
+        }
+        match &lease.holder {
+            Holder::OtherRun { node, attempt: theirs } if *node != self.config.node => {
+                tracing::warn!(job = %id, attempt, holder = %node, holder_attempt = theirs, "lease lost to another node; stopping this run")
+            }
+            Holder::OtherRun { attempt: theirs, .. } => tracing::warn!(
+                job = %id,
+                attempt,
+                "the lease expired and the job was claimed again by this node (attempt {theirs}); stopping the old run"
+            ),
+            Holder::Nobody(Some(Status::Queued)) => {
+                tracing::warn!(job = %id, attempt, "the lease expired and the job was requeued; stopping this run")
+            }
+            Holder::Nobody(status) => {
+                let status = status.map_or("deleted", Status::as_str);
+                tracing::debug!(job = %id, attempt, status, "the job ended as its heartbeat was sent")
+            }
+            Holder::ThisRun => {}
         }
     }
 

@@ -9,6 +9,7 @@ pub mod api;
 pub mod events;
 pub mod jobs;
 pub mod metrics;
+pub mod outages;
 pub mod problem;
 pub mod web;
 pub mod wire;

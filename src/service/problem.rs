@@ -119,6 +119,8 @@ impl From<StoreError> for ApiError {
             StoreError::Transition(t) => ApiError::Internal(t.to_string()),
             StoreError::StillActive(s) => ApiError::StillActive(s.as_str()),
             StoreError::Unavailable(m) => ApiError::StoreUnavailable(m),
+            StoreError::DiskFull(m) => ApiError::StoreUnavailable(format!("the disk is full ({m})")),
+            StoreError::InUse(m) => ApiError::Internal(m),
             StoreError::Corrupt(m) => ApiError::Internal(m),
         }
     }

@@ -9,6 +9,9 @@
 //! job's lease and are refused from any other ([`runs`]): a node that lost its lease
 //! cannot overwrite the rerun.
 
+pub mod dir_lock;
+pub mod disk_reserve;
+pub mod nodes;
 pub mod postgres;
 pub mod rows;
 pub mod runs;
@@ -19,6 +22,7 @@ use std::time::{Duration, SystemTime};
 
 use uuid::Uuid;
 
+pub use runs::Release;
 use state::TransitionError;
 pub use state::{Outcome, Status};
 
@@ -108,12 +112,32 @@ pub struct Run<'a> {
 }
 
 /// What a heartbeat learns.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Lease {
-    /// This node still holds the job.
-    pub held: bool,
-    /// Someone asked to cancel it (through any node).
+    /// Who holds the job now.
+    pub holder: Holder,
+    /// Someone asked to cancel it (through any node), or it was deleted.
     pub cancel_requested: bool,
+}
+
+impl Lease {
+    /// The heartbeat's run still holds the job: its lease was extended.
+    pub fn held(&self) -> bool {
+        self.holder == Holder::ThisRun
+    }
+}
+
+/// Who holds a job, as a heartbeat finds it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Holder {
+    /// The run that sent the heartbeat.
+    ThisRun,
+    /// Another run: another node's, or a later claim by the same node (the job was
+    /// requeued and claimed again).
+    OtherRun { node: String, attempt: u32 },
+    /// No run: the job has this status (it ended, or waits in the queue), or was
+    /// deleted (`None`).
+    Nobody(Option<Status>),
 }
 
 /// A finished job's outputs, encoded by the worker: each stored as an artifact under its
@@ -175,6 +199,13 @@ pub enum StoreError {
     /// The disk or the database cannot be used now; reads may still work.
     #[error("the job store is unavailable: {0}")]
     Unavailable(String),
+    /// The disk is full: reads work, deletes free space, other writes wait for room.
+    #[error("the job store is unavailable: the disk is full ({0})")]
+    DiskFull(String),
+    /// Another live process holds this node's id or data directory (the message says
+    /// which, and what to do).
+    #[error("{0}")]
+    InUse(String),
     /// Stored data that does not parse (a bug or a foreign writer).
     #[error("corrupt job data: {0}")]
     Corrupt(String),
@@ -207,8 +238,17 @@ pub trait Backend: Send + Sync {
     /// Requeues running jobs whose lease has expired (their node died); a job that has
     /// used `max_attempts` fails instead. Returns the jobs touched.
     fn requeue_expired(&self, max_attempts: u32) -> Result<Vec<JobId>, StoreError>;
-    /// Requeues every job `node` was running (it restarted, or is shutting down).
-    fn release_node(&self, node: &str) -> Result<Vec<JobId>, StoreError>;
+    /// Gives back every job `node` was running: requeued, or (a lost run that used the
+    /// job's last attempt, at a restart after a crash) failed. Returns the jobs touched.
+    fn release_node(&self, node: &str, release: Release) -> Result<Vec<JobId>, StoreError>;
+    /// Registers this process, `instance` (random per start), as `node`: refused with
+    /// [`StoreError::InUse`] while another instance that holds the id refreshed it within
+    /// `lease` ([`nodes::may_register`]).
+    fn register_node(&self, node: &str, instance: &str, lease: Duration) -> Result<(), StoreError>;
+    /// Refreshes the registration; `false` if another instance has taken the id since.
+    fn touch_node(&self, node: &str, instance: &str) -> Result<bool, StoreError>;
+    /// Removes the registration (a clean shutdown), so the id is free at once.
+    fn unregister_node(&self, node: &str, instance: &str) -> Result<(), StoreError>;
     /// Removes a finished job and its artifacts.
     fn delete(&self, id: JobId) -> Result<(), StoreError>;
     fn get(&self, id: JobId) -> Result<Option<JobRecord>, StoreError>;

@@ -10,7 +10,8 @@ use ::postgres::{Client, NoTls, Row, Transaction};
 use uuid::Uuid;
 
 use super::rows::{self, JobRow, COLUMNS};
-use super::runs::{finish_status, lost_run, LostRun};
+use super::nodes::{may_register, Registration};
+use super::runs::{finish_status, heartbeat_lease, lost_run, release_limit, LostRun};
 use super::state::{transition, Effect, Event};
 use super::*;
 
@@ -49,6 +50,17 @@ CREATE TABLE IF NOT EXISTS gnrad_artifacts (
     name   TEXT NOT NULL,
     bytes  BYTEA NOT NULL,
     PRIMARY KEY (job_id, name)
+);
+";
+
+/// What databases made before them lack: the lost-run count and the node registry
+/// ([`super::nodes`]), whose times are the database's clock.
+const UPGRADE: &str = "
+ALTER TABLE gnrad_jobs ADD COLUMN IF NOT EXISTS lost_runs INTEGER NOT NULL DEFAULT 0;
+CREATE TABLE IF NOT EXISTS gnrad_nodes (
+    node     TEXT PRIMARY KEY,
+    instance TEXT NOT NULL,
+    seen     TIMESTAMPTZ NOT NULL
 );
 ";
 
@@ -131,6 +143,7 @@ impl PostgresBackend {
             .options("-c statement_timeout=15000 -c lock_timeout=10000");
         let backend = PostgresBackend { config, client: Mutex::new(None) };
         backend.with(|c| Ok(c.batch_execute(SCHEMA)?))?;
+        backend.with(|c| Ok(c.batch_execute(UPGRADE)?))?;
         Ok(backend)
     }
 
@@ -227,18 +240,27 @@ impl Backend for PostgresBackend {
     }
 
     fn heartbeat(&self, id: JobId, run: Run, lease: Duration) -> Result<Lease, StoreError> {
-        self.with(|c| {
-            let held = c.execute(
-                "UPDATE gnrad_jobs SET lease_expires = clock_timestamp() + make_interval(secs => $3)
-                 WHERE id = $1 AND node = $2 AND attempts = $4 AND status = 'running'",
-                &[&id, &run.node, &lease_interval(lease), &(run.attempt as i32)],
-            )? == 1;
-            let cancel = c.query_opt("SELECT cancel_requested FROM gnrad_jobs WHERE id = $1", &[&id])?;
-            let cancel_requested = match cancel {
-                Some(row) => row.try_get(0)?,
-                None => true,
+        self.tx(|tx| {
+            let row = tx.query_opt(
+                "SELECT status, node, attempts, cancel_requested FROM gnrad_jobs WHERE id = $1 FOR UPDATE",
+                &[&id],
+            )?;
+            let found = match row {
+                Some(row) => {
+                    let status: String = row.try_get(0)?;
+                    let status = Status::parse(&status).ok_or_else(|| StoreError::Corrupt(format!("status {status}")))?;
+                    let (node, attempts): (Option<String>, i32) = (row.try_get(1)?, row.try_get(2)?);
+                    heartbeat_lease(run, Some(status), node.as_deref(), attempts.into(), row.try_get(3)?)
+                }
+                None => heartbeat_lease(run, None, None, 0, false),
             };
-            Ok(Lease { held, cancel_requested })
+            if found.held() {
+                tx.execute(
+                    "UPDATE gnrad_jobs SET lease_expires = clock_timestamp() + make_interval(secs => $2) WHERE id = $1",
+                    &[&id, &lease_interval(lease)],
+                )?;
+            }
+            Ok(found)
         })
     }
 
@@ -359,16 +381,60 @@ impl Backend for PostgresBackend {
                 &[],
             )?;
             let ids: Vec<Uuid> = rows.iter().map(|r| r.try_get(0)).collect::<Result<_, _>>()?;
-            requeue_pg(tx, &ids, max_attempts)
+            requeue_pg(tx, &ids, Some(max_attempts))
         })
     }
 
-    fn release_node(&self, node: &str) -> Result<Vec<JobId>, StoreError> {
+    fn release_node(&self, node: &str, release: Release) -> Result<Vec<JobId>, StoreError> {
         self.tx(|tx| {
             let rows =
                 tx.query("SELECT id FROM gnrad_jobs WHERE status = 'running' AND node = $1 FOR UPDATE", &[&node])?;
             let ids: Vec<Uuid> = rows.iter().map(|r| r.try_get(0)).collect::<Result<_, _>>()?;
-            requeue_pg(tx, &ids, u32::MAX)
+            requeue_pg(tx, &ids, release_limit(release))
+        })
+    }
+
+    fn register_node(&self, node: &str, instance: &str, lease: Duration) -> Result<(), StoreError> {
+        self.tx(|tx| {
+            // A row to lock, so nodes starting at once under one id take turns.
+            tx.execute(
+                "INSERT INTO gnrad_nodes (node, instance, seen) VALUES ($1, '', to_timestamp(0)) ON CONFLICT (node) DO NOTHING",
+                &[&node],
+            )?;
+            let row = tx.query_one(
+                "SELECT instance, GREATEST(EXTRACT(EPOCH FROM clock_timestamp() - seen), 0)::DOUBLE PRECISION
+                 FROM gnrad_nodes WHERE node = $1 FOR UPDATE",
+                &[&node],
+            )?;
+            let (holder, seen_ago_s): (String, f64) = (row.try_get(0)?, row.try_get(1)?);
+            let held = (!holder.is_empty()).then(|| Registration {
+                instance: holder,
+                seen_ago: Duration::try_from_secs_f64(seen_ago_s).unwrap_or(Duration::MAX),
+            });
+            may_register(node, instance, held.as_ref(), lease)?;
+            tx.execute(
+                "UPDATE gnrad_nodes SET instance = $2, seen = clock_timestamp() WHERE node = $1",
+                &[&node, &instance],
+            )?;
+            Ok(())
+        })
+    }
+
+    fn touch_node(&self, node: &str, instance: &str) -> Result<bool, StoreError> {
+        self.with(|c| {
+            let inserted = c.execute(
+                "INSERT INTO gnrad_nodes (node, instance, seen) VALUES ($1, $2, clock_timestamp())
+                 ON CONFLICT (node) DO UPDATE SET seen = EXCLUDED.seen WHERE gnrad_nodes.instance = EXCLUDED.instance",
+                &[&node, &instance],
+            )?;
+            Ok(inserted == 1)
+        })
+    }
+
+    fn unregister_node(&self, node: &str, instance: &str) -> Result<(), StoreError> {
+        self.with(|c| {
+            c.execute("DELETE FROM gnrad_nodes WHERE node = $1 AND instance = $2", &[&node, &instance])?;
+            Ok(())
         })
     }
 
@@ -448,13 +514,14 @@ impl Backend for PostgresBackend {
     }
 }
 
-/// Requeues (or, past `max_attempts`, fails; or, if cancel was asked, cancels) running
-/// jobs, whose rows the caller has locked.
-fn requeue_pg(tx: &mut Transaction, ids: &[Uuid], max_attempts: u32) -> Result<Vec<JobId>, StoreError> {
+/// Ends the runs of running jobs that were lost or given back, whose rows the caller has
+/// locked: each is canceled if a cancel was asked, failed once its lost runs reach
+/// `limit`, else requeued ([`lost_run`]).
+fn requeue_pg(tx: &mut Transaction, ids: &[Uuid], limit: Option<u32>) -> Result<Vec<JobId>, StoreError> {
     for id in ids {
-        let row = tx.query_one("SELECT attempts, cancel_requested FROM gnrad_jobs WHERE id = $1", &[id])?;
-        let (attempts, cancel): (i32, bool) = (row.try_get(0)?, row.try_get(1)?);
-        let (to, end) = lost_run(Status::Running, attempts.into(), cancel, max_attempts)?;
+        let row = tx.query_one("SELECT lost_runs, cancel_requested FROM gnrad_jobs WHERE id = $1", &[id])?;
+        let (lost_runs, cancel): (i32, bool) = (row.try_get(0)?, row.try_get(1)?);
+        let (to, end) = lost_run(Status::Running, lost_runs.into(), cancel, limit)?;
         match end {
             LostRun::Canceled => {
                 tx.execute(
@@ -469,17 +536,19 @@ fn requeue_pg(tx: &mut Transaction, ids: &[Uuid], max_attempts: u32) -> Result<V
                 tx.execute(
                     &format!(
                         "UPDATE gnrad_jobs SET status = $2, finished_ms = {NOW_MS}, lease_expires = NULL,
-                             error_code = $3, error_message = $4, version = version + 1 WHERE id = $1"
+                             error_code = $3, error_message = $4, lost_runs = lost_runs + 1, version = version + 1
+                         WHERE id = $1"
                     ),
                     &[id, &to.as_str(), &error.code, &error.message],
                 )?;
             }
-            LostRun::Requeued => {
+            LostRun::Requeued { lost } => {
                 tx.execute("DELETE FROM gnrad_artifacts WHERE job_id = $1 AND name LIKE 'frames/%'", &[id])?;
                 tx.execute(
                     "UPDATE gnrad_jobs SET status = $2, lease_expires = NULL, started_ms = NULL, shots = 0, unshot = 1,
-                         fraction = 0, eta_s = NULL, frames = '', version = version + 1 WHERE id = $1",
-                    &[id, &to.as_str()],
+                         fraction = 0, eta_s = NULL, frames = '', lost_runs = lost_runs + $3, version = version + 1
+                     WHERE id = $1",
+                    &[id, &to.as_str(), &i32::from(lost)],
                 )?;
             }
         }

@@ -1,15 +1,24 @@
 //! The embedded backend: one SQLite database (WAL) in the data directory, jobs and
-//! artifacts (as blobs) in it, so a restart on the same directory loses nothing.
+//! artifacts (as blobs) in it, so a restart on the same directory loses nothing. One
+//! process at a time serves a directory ([`DirLock`]).
+//!
+//! A full disk: a write that fails for want of space is tried once more after a
+//! checkpoint (the write-ahead log then starts over in the space it already has, and a
+//! deleted job's pages, on SQLite's freelist, take new data); a delete or an eviction
+//! may also give up the [`DiskReserve`], so space can always be freed through the API.
 
 use std::path::Path;
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, SystemTime};
 
-use rusqlite::{params, Connection, OptionalExtension, Row, TransactionBehavior};
+use rusqlite::{params, Connection, OptionalExtension, Row, Transaction, TransactionBehavior};
 use uuid::Uuid;
 
+use super::dir_lock::DirLock;
+use super::disk_reserve::{DiskReserve, DEFAULT_RESERVE_BYTES};
+use super::nodes::{age, may_register, Registration};
 use super::rows::{self, JobRow, COLUMNS};
-use super::runs::{finish_status, lost_run, LostRun};
+use super::runs::{finish_status, heartbeat_lease, lost_run, release_limit, LostRun};
 use super::state::{transition, Effect, Event};
 use super::*;
 
@@ -51,17 +60,30 @@ CREATE TABLE IF NOT EXISTS artifacts (
 );
 ";
 
+/// The node registry ([`super::nodes`]).
+const NODES_SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS nodes (
+    node     TEXT PRIMARY KEY,
+    instance TEXT NOT NULL,
+    seen_ms  INTEGER NOT NULL
+);
+";
+
 pub struct SqliteBackend {
     conn: Mutex<Connection>,
-}
-
-fn unavailable(e: rusqlite::Error) -> StoreError {
-    StoreError::Unavailable(e.to_string())
+    /// Space a delete may use on a full disk (none for a database in memory).
+    reserve: Option<DiskReserve>,
+    /// Held while the store is open (declared after `conn`, so it is released after the
+    /// database is closed).
+    dir_lock: Option<DirLock>,
 }
 
 impl From<rusqlite::Error> for StoreError {
     fn from(e: rusqlite::Error) -> StoreError {
-        unavailable(e)
+        if e.sqlite_error_code() == Some(rusqlite::ErrorCode::DiskFull) {
+            return StoreError::DiskFull(e.to_string());
+        }
+        StoreError::Unavailable(e.to_string())
     }
 }
 
@@ -113,17 +135,27 @@ fn get_in(conn: &Connection, id: &str) -> Result<Option<JobRecord>, StoreError> 
 /// The job's status, or NotFound.
 fn status_in(conn: &Connection, id: &str) -> Result<Status, StoreError> {
     let s: Option<String> = conn.query_row("SELECT status FROM jobs WHERE id = ?1", [id], |r| r.get(0)).optional()?;
-    let s = s.ok_or(StoreError::NotFound)?;
-    Status::parse(&s).ok_or_else(|| StoreError::Corrupt(format!("status {s}")))
+    parse_status(&s.ok_or(StoreError::NotFound)?)
 }
 
 impl SqliteBackend {
-    /// Opens (creating if needed) `dir/gnrad.sqlite3`.
+    /// Opens (creating if needed) `dir/gnrad.sqlite3`, with a disk reserve of the
+    /// default size.
     pub fn open(dir: &Path) -> Result<SqliteBackend, StoreError> {
+        SqliteBackend::open_with_reserve(dir, DEFAULT_RESERVE_BYTES)
+    }
+
+    /// Opens `dir/gnrad.sqlite3`, keeping `reserve_bytes` of disk back for deletes on a
+    /// full disk; refused while another process serves `dir`.
+    pub fn open_with_reserve(dir: &Path, reserve_bytes: u64) -> Result<SqliteBackend, StoreError> {
         std::fs::create_dir_all(dir)
             .map_err(|e| StoreError::Unavailable(format!("cannot create {}: {e}", dir.display())))?;
+        let lock = DirLock::acquire(dir)?;
         let conn = Connection::open(dir.join("gnrad.sqlite3"))?;
-        SqliteBackend::init(conn)
+        let mut backend = SqliteBackend::init(conn)?;
+        backend.reserve = Some(DiskReserve::new(dir, reserve_bytes));
+        backend.dir_lock = lock;
+        Ok(backend)
     }
 
     /// A private in-memory database, for tests.
@@ -133,127 +165,197 @@ impl SqliteBackend {
 
     fn init(conn: Connection) -> Result<SqliteBackend, StoreError> {
         // WAL: readers do not block the writer; NORMAL sync is durable across process
-        // crashes (kill -9), which is what a render node needs.
+        // crashes (kill -9), which is what a render node needs. The log keeps its size
+        // between checkpoints (no journal_size_limit): on a full disk, commits reuse it.
         conn.pragma_update(None, "journal_mode", "WAL")?;
         conn.pragma_update(None, "synchronous", "NORMAL")?;
         conn.busy_timeout(Duration::from_secs(5))?;
         conn.execute_batch(SCHEMA)?;
-        Ok(SqliteBackend { conn: Mutex::new(conn) })
+        migrate(&conn)?;
+        Ok(SqliteBackend { conn: Mutex::new(conn), reserve: None, dir_lock: None })
     }
 
     fn lock(&self) -> MutexGuard<'_, Connection> {
         self.conn.lock().unwrap_or_else(|p| p.into_inner())
     }
+
+    /// The bytes of disk held back for deletes now (0 in memory, or once given up).
+    pub fn reserve_held(&self) -> u64 {
+        self.reserve.as_ref().map_or(0, DiskReserve::held)
+    }
+
+    /// Whether only this process serves the store (its directory is locked): then every
+    /// node registration found in it is of a process that has ended.
+    fn locked(&self) -> bool {
+        self.dir_lock.is_some()
+    }
+
+    /// Runs `f` in a write transaction. One that fails for want of disk space is tried
+    /// again after a checkpoint (the log may then start over in its own space); one that
+    /// `frees_space` may then also give up the disk reserve for a last try.
+    fn write<T>(&self, frees_space: bool, f: impl Fn(&Transaction) -> Result<T, StoreError>) -> Result<T, StoreError> {
+        let mut conn = self.lock();
+        let mut result = transact(&mut conn, &f);
+        if matches!(result, Err(StoreError::DiskFull(_))) {
+            checkpoint(&conn);
+            result = transact(&mut conn, &f);
+        }
+        if frees_space {
+            let reserve = self.reserve.as_ref();
+            if matches!(result, Err(StoreError::DiskFull(_))) && reserve.is_some_and(DiskReserve::release) {
+                checkpoint(&conn);
+                result = transact(&mut conn, &f);
+            }
+            if result.is_ok() {
+                reserve.map(DiskReserve::top_up);
+            }
+        }
+        result
+    }
+}
+
+/// Adds what databases made before them lack: the lost-run count and the node registry.
+fn migrate(conn: &Connection) -> Result<(), StoreError> {
+    let has_lost_runs: i64 =
+        conn.query_row("SELECT COUNT(*) FROM pragma_table_info('jobs') WHERE name = 'lost_runs'", [], |r| r.get(0))?;
+    if has_lost_runs == 0 {
+        conn.execute_batch("ALTER TABLE jobs ADD COLUMN lost_runs INTEGER NOT NULL DEFAULT 0")?;
+    }
+    conn.execute_batch(NODES_SCHEMA)?;
+    Ok(())
+}
+
+fn transact<T>(conn: &mut Connection, f: &impl Fn(&Transaction) -> Result<T, StoreError>) -> Result<T, StoreError> {
+    let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
+    let value = f(&tx)?;
+    tx.commit()?;
+    Ok(value)
+}
+
+/// Copies the log into the database, so the next write starts the log over; on a full
+/// disk this may fail, and the write after it says so.
+fn checkpoint(conn: &Connection) {
+    let _ = conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()));
 }
 
 impl Backend for SqliteBackend {
     fn enqueue(&self, job: &NewJob, queue_limit: u64) -> Result<JobRecord, StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
-        let queued: i64 = tx.query_row("SELECT COUNT(*) FROM jobs WHERE status = 'queued'", [], |r| r.get(0))?;
-        if queued as u64 >= queue_limit {
-            return Err(StoreError::QueueFull(queued as u64));
-        }
-        let id = Uuid::new_v4().to_string();
-        let s = &job.scene;
-        tx.execute(
-            "INSERT INTO jobs (id, status, script, created_ms, max_shots, surfaces, patches, width, height, output, threshold)
-             VALUES (?1, 'queued', ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
-            params![
-                id,
-                job.script,
-                now_ms(),
-                job.max_shots.min(i64::MAX as u64) as i64,
-                s.surfaces as i64,
-                s.patches as i64,
-                s.width,
-                s.height,
-                s.output,
-                s.threshold
-            ],
-        )?;
-        let record = get_in(&tx, &id)?.ok_or(StoreError::NotFound)?;
-        tx.commit()?;
-        Ok(record)
+        self.write(false, |tx| {
+            let queued: i64 = tx.query_row("SELECT COUNT(*) FROM jobs WHERE status = 'queued'", [], |r| r.get(0))?;
+            if queued as u64 >= queue_limit {
+                return Err(StoreError::QueueFull(queued as u64));
+            }
+            let id = Uuid::new_v4().to_string();
+            let s = &job.scene;
+            tx.execute(
+                "INSERT INTO jobs (id, status, script, created_ms, max_shots, surfaces, patches, width, height, output, threshold)
+                 VALUES (?1, 'queued', ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                params![
+                    id,
+                    job.script,
+                    now_ms(),
+                    job.max_shots.min(i64::MAX as u64) as i64,
+                    s.surfaces as i64,
+                    s.patches as i64,
+                    s.width,
+                    s.height,
+                    s.output,
+                    s.threshold
+                ],
+            )?;
+            get_in(tx, &id)?.ok_or(StoreError::NotFound)
+        })
     }
 
     fn claim(&self, node: &str, lease: Duration) -> Result<Option<Claimed>, StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
-        let next: Option<(String, String)> = tx
-            .query_row("SELECT id, script FROM jobs WHERE status = 'queued' ORDER BY seq LIMIT 1", [], |r| {
-                Ok((r.get(0)?, r.get(1)?))
-            })
-            .optional()?;
-        let Some((id, script)) = next else { return Ok(None) };
-        let (to, _) = transition(Status::Queued, Event::Claim)?;
-        let now = now_ms();
-        tx.execute(
-            "UPDATE jobs SET status = ?2, node = ?3, lease_expires_ms = ?4, started_ms = ?5, attempts = attempts + 1,
-                 version = version + 1 WHERE id = ?1",
-            params![id, to.as_str(), node, now + lease.as_millis() as i64, now],
-        )?;
-        let record = get_in(&tx, &id)?.ok_or(StoreError::NotFound)?;
-        tx.commit()?;
-        Ok(Some(Claimed { record, script }))
+        self.write(false, |tx| {
+            let next: Option<(String, String)> = tx
+                .query_row("SELECT id, script FROM jobs WHERE status = 'queued' ORDER BY seq LIMIT 1", [], |r| {
+                    Ok((r.get(0)?, r.get(1)?))
+                })
+                .optional()?;
+            let Some((id, script)) = next else { return Ok(None) };
+            let (to, _) = transition(Status::Queued, Event::Claim)?;
+            let now = now_ms();
+            tx.execute(
+                "UPDATE jobs SET status = ?2, node = ?3, lease_expires_ms = ?4, started_ms = ?5, attempts = attempts + 1,
+                     version = version + 1 WHERE id = ?1",
+                params![id, to.as_str(), node, now + lease.as_millis() as i64, now],
+            )?;
+            let record = get_in(tx, &id)?.ok_or(StoreError::NotFound)?;
+            Ok(Some(Claimed { record, script }))
+        })
     }
 
     fn heartbeat(&self, id: JobId, run: Run, lease: Duration) -> Result<Lease, StoreError> {
-        let conn = self.lock();
         let id = id.to_string();
-        let n = conn.execute(
-            "UPDATE jobs SET lease_expires_ms = ?3 WHERE id = ?1 AND node = ?2 AND attempts = ?4 AND status = 'running'",
-            params![id, run.node, now_ms() + lease.as_millis() as i64, run.attempt],
-        )?;
-        let cancel: Option<i64> =
-            conn.query_row("SELECT cancel_requested FROM jobs WHERE id = ?1", [&id], |r| r.get(0)).optional()?;
-        Ok(Lease { held: n == 1, cancel_requested: cancel.unwrap_or(1) != 0 })
+        self.write(false, |tx| {
+            let row: Option<(String, Option<String>, i64, i64)> = tx
+                .query_row("SELECT status, node, attempts, cancel_requested FROM jobs WHERE id = ?1", [&id], |r| {
+                    Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?))
+                })
+                .optional()?;
+            let found = match row {
+                Some((status, node, attempts, cancel)) => {
+                    heartbeat_lease(run, Some(parse_status(&status)?), node.as_deref(), attempts, cancel != 0)
+                }
+                None => heartbeat_lease(run, None, None, 0, false),
+            };
+            if found.held() {
+                tx.execute(
+                    "UPDATE jobs SET lease_expires_ms = ?2 WHERE id = ?1",
+                    params![id, now_ms() + lease.as_millis() as i64],
+                )?;
+            }
+            Ok(found)
+        })
     }
 
     fn progress(&self, id: JobId, run: Run, p: &JobProgress) -> Result<(), StoreError> {
-        self.lock().execute(
-            "UPDATE jobs SET shots = ?3, max_shots = ?4, unshot = ?5, fraction = ?6, eta_s = ?7, version = version + 1
-             WHERE id = ?1 AND node = ?2 AND attempts = ?8 AND status = 'running'",
-            params![
-                id.to_string(),
-                run.node,
-                p.shots as i64,
-                p.max_shots.min(i64::MAX as u64) as i64,
-                p.unshot_fraction,
-                p.fraction,
-                p.eta_s,
-                run.attempt
-            ],
-        )?;
-        Ok(())
+        self.write(false, |tx| {
+            tx.execute(
+                "UPDATE jobs SET shots = ?3, max_shots = ?4, unshot = ?5, fraction = ?6, eta_s = ?7, version = version + 1
+                 WHERE id = ?1 AND node = ?2 AND attempts = ?8 AND status = 'running'",
+                params![
+                    id.to_string(),
+                    run.node,
+                    p.shots as i64,
+                    p.max_shots.min(i64::MAX as u64) as i64,
+                    p.unshot_fraction,
+                    p.fraction,
+                    p.eta_s,
+                    run.attempt
+                ],
+            )?;
+            Ok(())
+        })
     }
 
     fn add_frame(&self, id: JobId, run: Run, shot: u64, png: &[u8], max_frames: usize) -> Result<(), StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
         let id = id.to_string();
-        let frames: Option<String> = tx
-            .query_row(
-                "SELECT frames FROM jobs WHERE id = ?1 AND node = ?2 AND attempts = ?3 AND status = 'running'",
-                params![id, run.node, run.attempt],
-                |r| r.get(0),
-            )
-            .optional()?;
-        let Some(frames) = frames else { return Ok(()) };
-        let (kept, dropped) = keep_frames(&frames_from_text(&frames)?, shot, max_frames);
-        tx.execute(
-            "INSERT OR REPLACE INTO artifacts (job_id, name, bytes) VALUES (?1, ?2, ?3)",
-            params![id, frame_artifact(shot), png],
-        )?;
-        for d in dropped {
-            tx.execute("DELETE FROM artifacts WHERE job_id = ?1 AND name = ?2", params![id, frame_artifact(d)])?;
-        }
-        tx.execute(
-            "UPDATE jobs SET frames = ?2, version = version + 1 WHERE id = ?1",
-            params![id, frames_to_text(&kept)],
-        )?;
-        tx.commit()?;
-        Ok(())
+        self.write(false, |tx| {
+            let frames: Option<String> = tx
+                .query_row(
+                    "SELECT frames FROM jobs WHERE id = ?1 AND node = ?2 AND attempts = ?3 AND status = 'running'",
+                    params![id, run.node, run.attempt],
+                    |r| r.get(0),
+                )
+                .optional()?;
+            let Some(frames) = frames else { return Ok(()) };
+            let (kept, dropped) = keep_frames(&frames_from_text(&frames)?, shot, max_frames);
+            tx.execute(
+                "INSERT OR REPLACE INTO artifacts (job_id, name, bytes) VALUES (?1, ?2, ?3)",
+                params![id, frame_artifact(shot), png],
+            )?;
+            for d in dropped {
+                tx.execute("DELETE FROM artifacts WHERE job_id = ?1 AND name = ?2", params![id, frame_artifact(d)])?;
+            }
+            tx.execute(
+                "UPDATE jobs SET frames = ?2, version = version + 1 WHERE id = ?1",
+                params![id, frames_to_text(&kept)],
+            )?;
+            Ok(())
+        })
     }
 
     fn finish(
@@ -264,102 +366,138 @@ impl Backend for SqliteBackend {
         results: Option<&Results>,
         error: Option<&JobError>,
     ) -> Result<(), StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
         let id = id.to_string();
-        let current: Option<(Option<String>, i64, String)> = tx
-            .query_row("SELECT node, attempts, status FROM jobs WHERE id = ?1", [&id], |r| {
-                Ok((r.get(0)?, r.get(1)?, r.get(2)?))
-            })
-            .optional()?;
-        let Some((node, attempts, status)) = current else { return Ok(()) };
-        let status = Status::parse(&status).ok_or_else(|| StoreError::Corrupt(format!("status {status}")))?;
-        let Some(to) = finish_status(run, status, node.as_deref(), attempts, outcome)? else {
-            return Ok(()); // the job was taken away (its lease expired): the rerun decides
-        };
-        if let Some(r) = results {
-            for (name, bytes) in &r.artifacts {
-                tx.execute(
-                    "INSERT OR REPLACE INTO artifacts (job_id, name, bytes) VALUES (?1, ?2, ?3)",
-                    params![id, name, bytes],
-                )?;
+        self.write(false, |tx| {
+            let current: Option<(Option<String>, i64, String)> = tx
+                .query_row("SELECT node, attempts, status FROM jobs WHERE id = ?1", [&id], |r| {
+                    Ok((r.get(0)?, r.get(1)?, r.get(2)?))
+                })
+                .optional()?;
+            let Some((node, attempts, status)) = current else { return Ok(()) };
+            let Some(to) = finish_status(run, parse_status(&status)?, node.as_deref(), attempts, outcome)? else {
+                return Ok(()); // the job was taken away (its lease expired): the rerun decides
+            };
+            if let Some(r) = results {
+                for (name, bytes) in &r.artifacts {
+                    tx.execute(
+                        "INSERT OR REPLACE INTO artifacts (job_id, name, bytes) VALUES (?1, ?2, ?3)",
+                        params![id, name, bytes],
+                    )?;
+                }
             }
-        }
-        let done = outcome == Outcome::Succeeded;
-        tx.execute(
-            "UPDATE jobs SET status = ?2, finished_ms = ?3, error_code = ?4, error_message = ?5, lease_expires_ms = NULL,
-                 fraction = CASE WHEN ?6 THEN 1.0 ELSE fraction END, eta_s = CASE WHEN ?6 THEN 0.0 ELSE eta_s END,
-                 version = version + 1
-             WHERE id = ?1",
-            params![id, to.as_str(), now_ms(), error.map(|e| e.code.clone()), error.map(|e| e.message.clone()), done],
-        )?;
-        tx.commit()?;
-        Ok(())
+            let done = outcome == Outcome::Succeeded;
+            tx.execute(
+                "UPDATE jobs SET status = ?2, finished_ms = ?3, error_code = ?4, error_message = ?5, lease_expires_ms = NULL,
+                     fraction = CASE WHEN ?6 THEN 1.0 ELSE fraction END, eta_s = CASE WHEN ?6 THEN 0.0 ELSE eta_s END,
+                     version = version + 1
+                 WHERE id = ?1",
+                params![id, to.as_str(), now_ms(), error.map(|e| e.code.clone()), error.map(|e| e.message.clone()), done],
+            )?;
+            Ok(())
+        })
     }
 
     fn cancel(&self, id: JobId) -> Result<JobRecord, StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
         let id = id.to_string();
-        let (to, effect) = transition(status_in(&tx, &id)?, Event::Cancel)?;
-        match effect {
-            Effect::Dequeue => {
-                tx.execute(
-                    "UPDATE jobs SET status = ?2, cancel_requested = 1, finished_ms = ?3, version = version + 1 WHERE id = ?1",
-                    params![id, to.as_str(), now_ms()],
-                )?;
+        self.write(false, |tx| {
+            let (to, effect) = transition(status_in(tx, &id)?, Event::Cancel)?;
+            match effect {
+                Effect::Dequeue => {
+                    tx.execute(
+                        "UPDATE jobs SET status = ?2, cancel_requested = 1, finished_ms = ?3, version = version + 1 WHERE id = ?1",
+                        params![id, to.as_str(), now_ms()],
+                    )?;
+                }
+                Effect::StopSolve => {
+                    tx.execute(
+                        "UPDATE jobs SET cancel_requested = 1, version = version + 1 WHERE id = ?1 AND cancel_requested = 0",
+                        [&id],
+                    )?;
+                }
+                Effect::None | Effect::Enqueue => {}
             }
-            Effect::StopSolve => {
-                tx.execute(
-                    "UPDATE jobs SET cancel_requested = 1, version = version + 1 WHERE id = ?1 AND cancel_requested = 0",
-                    [&id],
-                )?;
-            }
-            Effect::None | Effect::Enqueue => {}
-        }
-        let record = get_in(&tx, &id)?.ok_or(StoreError::NotFound)?;
-        tx.commit()?;
-        Ok(record)
+            get_in(tx, &id)?.ok_or(StoreError::NotFound)
+        })
     }
 
     fn requeue_expired(&self, max_attempts: u32) -> Result<Vec<JobId>, StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
-        let expired: Vec<String> = {
-            let mut stmt = tx.prepare("SELECT id FROM jobs WHERE status = 'running' AND lease_expires_ms < ?1")?;
-            let rows = stmt.query_map([now_ms()], |r| r.get(0))?;
-            rows.collect::<Result<_, _>>()?
-        };
-        let touched = requeue_sqlite(&tx, &expired, max_attempts)?;
-        tx.commit()?;
-        Ok(touched)
+        self.write(false, |tx| {
+            let expired = ids_where(tx, "status = 'running' AND lease_expires_ms < ?1", [now_ms()])?;
+            requeue_sqlite(tx, &expired, Some(max_attempts))
+        })
     }
 
-    fn release_node(&self, node: &str) -> Result<Vec<JobId>, StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
-        let mine: Vec<String> = {
-            let mut stmt = tx.prepare("SELECT id FROM jobs WHERE status = 'running' AND node = ?1")?;
-            let rows = stmt.query_map([node], |r| r.get(0))?;
-            rows.collect::<Result<_, _>>()?
-        };
-        let touched = requeue_sqlite(&tx, &mine, u32::MAX)?;
-        tx.commit()?;
-        Ok(touched)
+    fn release_node(&self, node: &str, release: Release) -> Result<Vec<JobId>, StoreError> {
+        self.write(false, |tx| {
+            let mine = ids_where(tx, "status = 'running' AND node = ?1", [node])?;
+            requeue_sqlite(tx, &mine, release_limit(release))
+        })
+    }
+
+    fn register_node(&self, node: &str, instance: &str, lease: Duration) -> Result<(), StoreError> {
+        let registered = self.write(false, |tx| {
+            if !self.locked() {
+                let held = tx
+                    .query_row("SELECT instance, seen_ms FROM nodes WHERE node = ?1", [node], |r| {
+                        Ok(Registration { instance: r.get(0)?, seen_ago: age(r.get(1)?, now_ms()) })
+                    })
+                    .optional()?;
+                may_register(node, instance, held.as_ref(), lease)?;
+            }
+            tx.execute(
+                "INSERT INTO nodes (node, instance, seen_ms) VALUES (?1, ?2, ?3)
+                 ON CONFLICT (node) DO UPDATE SET instance = excluded.instance, seen_ms = excluded.seen_ms",
+                params![node, instance, now_ms()],
+            )?;
+            Ok(())
+        });
+        match registered {
+            // The directory's lock already keeps other processes out: start on a full
+            // disk, so jobs can be deleted through the API.
+            Err(StoreError::DiskFull(e)) if self.locked() => {
+                tracing::warn!(node, "node not registered, the disk is full ({e})");
+                Ok(())
+            }
+            other => other,
+        }
+    }
+
+    fn touch_node(&self, node: &str, instance: &str) -> Result<bool, StoreError> {
+        self.write(false, |tx| {
+            let now = now_ms();
+            let touched = tx.execute(
+                "UPDATE nodes SET seen_ms = ?3 WHERE node = ?1 AND instance = ?2",
+                params![node, instance, now],
+            )?;
+            if touched == 1 {
+                return Ok(true);
+            }
+            let inserted = tx.execute(
+                "INSERT OR IGNORE INTO nodes (node, instance, seen_ms) VALUES (?1, ?2, ?3)",
+                params![node, instance, now],
+            )?;
+            Ok(inserted == 1)
+        })
+    }
+
+    fn unregister_node(&self, node: &str, instance: &str) -> Result<(), StoreError> {
+        self.write(false, |tx| {
+            tx.execute("DELETE FROM nodes WHERE node = ?1 AND instance = ?2", params![node, instance])?;
+            Ok(())
+        })
     }
 
     fn delete(&self, id: JobId) -> Result<(), StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
         let id = id.to_string();
-        let status = status_in(&tx, &id)?;
-        if !status.is_terminal() {
-            return Err(StoreError::StillActive(status));
-        }
-        tx.execute("DELETE FROM artifacts WHERE job_id = ?1", [&id])?;
-        tx.execute("DELETE FROM jobs WHERE id = ?1", [&id])?;
-        tx.commit()?;
-        Ok(())
+        self.write(true, |tx| {
+            let status = status_in(tx, &id)?;
+            if !status.is_terminal() {
+                return Err(StoreError::StillActive(status));
+            }
+            tx.execute("DELETE FROM artifacts WHERE job_id = ?1", [&id])?;
+            tx.execute("DELETE FROM jobs WHERE id = ?1", [&id])?;
+            Ok(())
+        })
     }
 
     fn get(&self, id: JobId) -> Result<Option<JobRecord>, StoreError> {
@@ -405,33 +543,43 @@ impl Backend for SqliteBackend {
     }
 
     fn evict_finished(&self, keep: u64) -> Result<u64, StoreError> {
-        let mut conn = self.lock();
-        let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
-        let old: Vec<String> = {
-            let mut stmt = tx.prepare(
-                "SELECT id FROM jobs WHERE status IN ('succeeded', 'failed', 'canceled') ORDER BY seq DESC LIMIT -1 OFFSET ?1",
+        self.write(true, |tx| {
+            let old = ids_where(
+                tx,
+                "status IN ('succeeded', 'failed', 'canceled') ORDER BY seq DESC LIMIT -1 OFFSET ?1",
+                [keep.min(i64::MAX as u64) as i64],
             )?;
-            let rows = stmt.query_map([keep.min(i64::MAX as u64) as i64], |r| r.get(0))?;
-            rows.collect::<Result<_, _>>()?
-        };
-        for id in &old {
-            tx.execute("DELETE FROM artifacts WHERE job_id = ?1", [id])?;
-            tx.execute("DELETE FROM jobs WHERE id = ?1", [id])?;
-        }
-        tx.commit()?;
-        Ok(old.len() as u64)
+            for id in &old {
+                tx.execute("DELETE FROM artifacts WHERE job_id = ?1", [id])?;
+                tx.execute("DELETE FROM jobs WHERE id = ?1", [id])?;
+            }
+            Ok(old.len() as u64)
+        })
     }
 }
 
-/// Requeues (or, past `max_attempts`, fails; or, if cancel was asked, cancels) running jobs.
-fn requeue_sqlite(tx: &Connection, ids: &[String], max_attempts: u32) -> Result<Vec<JobId>, StoreError> {
+fn parse_status(s: &str) -> Result<Status, StoreError> {
+    Status::parse(s).ok_or_else(|| StoreError::Corrupt(format!("status {s}")))
+}
+
+/// The ids of the jobs `filter` (an SQL condition, perhaps with an ORDER BY) selects.
+fn ids_where(tx: &Connection, filter: &str, params: impl rusqlite::Params) -> Result<Vec<String>, StoreError> {
+    let mut stmt = tx.prepare(&format!("SELECT id FROM jobs WHERE {filter}"))?;
+    let rows = stmt.query_map(params, |r| r.get(0))?;
+    Ok(rows.collect::<Result<_, _>>()?)
+}
+
+/// Ends the runs of running jobs that were lost or given back: each is canceled if a
+/// cancel was asked, failed once its lost runs reach `limit`, else requeued
+/// ([`lost_run`]).
+fn requeue_sqlite(tx: &Connection, ids: &[String], limit: Option<u32>) -> Result<Vec<JobId>, StoreError> {
     let mut touched = Vec::new();
     for id in ids {
-        let (attempts, cancel): (i64, i64) =
-            tx.query_row("SELECT attempts, cancel_requested FROM jobs WHERE id = ?1", [id], |r| {
+        let (lost_runs, cancel): (i64, i64) =
+            tx.query_row("SELECT lost_runs, cancel_requested FROM jobs WHERE id = ?1", [id], |r| {
                 Ok((r.get(0)?, r.get(1)?))
             })?;
-        let (to, end) = lost_run(status_in(tx, id)?, attempts, cancel != 0, max_attempts)?;
+        let (to, end) = lost_run(status_in(tx, id)?, lost_runs, cancel != 0, limit)?;
         match end {
             LostRun::Canceled => {
                 tx.execute(
@@ -442,16 +590,17 @@ fn requeue_sqlite(tx: &Connection, ids: &[String], max_attempts: u32) -> Result<
             LostRun::Failed(error) => {
                 tx.execute(
                     "UPDATE jobs SET status = ?2, finished_ms = ?3, lease_expires_ms = NULL, error_code = ?4,
-                         error_message = ?5, version = version + 1 WHERE id = ?1",
+                         error_message = ?5, lost_runs = lost_runs + 1, version = version + 1 WHERE id = ?1",
                     params![id, to.as_str(), now_ms(), error.code, error.message],
                 )?;
             }
-            LostRun::Requeued => {
+            LostRun::Requeued { lost } => {
                 tx.execute("DELETE FROM artifacts WHERE job_id = ?1 AND name LIKE 'frames/%'", [id])?;
                 tx.execute(
                     "UPDATE jobs SET status = ?2, lease_expires_ms = NULL, started_ms = NULL, shots = 0, unshot = 1,
-                         fraction = 0, eta_s = NULL, frames = '', version = version + 1 WHERE id = ?1",
-                    params![id, to.as_str()],
+                         fraction = 0, eta_s = NULL, frames = '', lost_runs = lost_runs + ?3, version = version + 1
+                     WHERE id = ?1",
+                    params![id, to.as_str(), i64::from(lost)],
                 )?;
             }
         }

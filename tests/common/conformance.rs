@@ -4,8 +4,8 @@
 use std::time::Duration;
 
 use gnrad::store::{
-    frame_artifact, Backend, JobError, JobId, JobProgress, Lease, NewJob, Outcome, Results, Run, SceneSummary, Status,
-    StoreError,
+    frame_artifact, Backend, Holder, JobError, JobId, JobProgress, Lease, NewJob, Outcome, Release, Results, Run,
+    SceneSummary, Status, StoreError,
 };
 
 pub fn new_job() -> NewJob {
@@ -27,6 +27,9 @@ pub fn run_all(b: &dyn Backend) {
     lifecycle(b);
     cancel_rules(b);
     leases(b);
+    releases(b);
+    heartbeats_say_who_holds_the_job(b);
+    node_registry(b);
     listing(b);
     frames(b);
 }
@@ -114,7 +117,8 @@ fn cancel_rules(b: &dyn Backend) {
     let (id, attempt) = claim_until(b, running.id, "node-a");
     let c = b.cancel(id).unwrap();
     assert_eq!((c.status, c.cancel_requested), (Status::Running, true));
-    assert_eq!(b.heartbeat(id, run("node-a", attempt), LEASE).unwrap(), Lease { held: true, cancel_requested: true });
+    let lease = b.heartbeat(id, run("node-a", attempt), LEASE).unwrap();
+    assert_eq!(lease, Lease { holder: Holder::ThisRun, cancel_requested: true });
     b.finish(id, run("node-a", attempt), Outcome::Canceled, None, None).unwrap();
     assert_eq!(b.get(id).unwrap().unwrap().status, Status::Canceled);
     // Finished: a conflict.
@@ -130,7 +134,7 @@ fn leases(b: &dyn Backend) {
     let job = b.enqueue(&new_job(), 1_000_000).unwrap();
     let (id, first) = claim_until_with(b, job.id, "node-dead", Duration::from_millis(1));
     std::thread::sleep(Duration::from_millis(20));
-    assert!(!b.heartbeat(id, run("node-other", first), LEASE).unwrap().held);
+    assert!(!b.heartbeat(id, run("node-other", first), LEASE).unwrap().held());
     let touched = b.requeue_expired(5).unwrap();
     assert!(touched.contains(&id));
     let requeued = b.get(id).unwrap().unwrap();
@@ -140,10 +144,10 @@ fn leases(b: &dyn Backend) {
     assert_eq!((again.status, again.attempts, again.node.as_deref()), (Status::Running, 2, Some("node-b")));
     // The dead node's late writes are refused now that node-b holds the job.
     b.finish(id, run("node-dead", first), Outcome::Failed, None, None).unwrap();
-    assert!(!b.heartbeat(id, run("node-dead", first), LEASE).unwrap().held);
+    assert!(!b.heartbeat(id, run("node-dead", first), LEASE).unwrap().held());
     assert_eq!(b.get(id).unwrap().unwrap().status, Status::Running);
-    // Release: a restarting node requeues what it was running.
-    assert!(b.release_node("node-b").unwrap().contains(&id));
+    // Release: a node shutting down gives back what it was running.
+    assert!(b.release_node("node-b", Release::Shutdown).unwrap().contains(&id));
     assert_eq!(b.get(id).unwrap().unwrap().status, Status::Queued);
     // The same node claiming the job again is a new run: the old run's writes are refused.
     let (_, third) = claim_until(b, id, "node-b");
@@ -152,15 +156,99 @@ fn leases(b: &dyn Backend) {
     assert_eq!(b.get(id).unwrap().unwrap().progress.shots, 0);
     b.finish(id, run("node-b", second), Outcome::Canceled, None, None).unwrap();
     assert_eq!(b.get(id).unwrap().unwrap().status, Status::Running);
-    assert!(b.heartbeat(id, run("node-b", third), LEASE).unwrap().held);
-    // Past the maximum attempts the job fails, with the reason.
-    b.release_node("node-b").unwrap();
+    assert!(b.heartbeat(id, run("node-b", third), LEASE).unwrap().held());
+    // Lost runs count against the maximum attempts; runs given back at shutdown do not
+    // (two so far, and one lost).
+    b.release_node("node-b", Release::Shutdown).unwrap();
     claim_until_with(b, id, "node-d", Duration::from_millis(1));
     std::thread::sleep(Duration::from_millis(20));
-    b.requeue_expired(4).unwrap();
+    b.requeue_expired(3).unwrap();
+    assert_eq!(b.get(id).unwrap().unwrap().status, Status::Queued, "the second lost run of three");
+    claim_until_with(b, id, "node-d", Duration::from_millis(1));
+    std::thread::sleep(Duration::from_millis(20));
+    b.requeue_expired(3).unwrap();
     let failed = b.get(id).unwrap().unwrap();
     assert_eq!(failed.status, Status::Failed, "{failed:?}");
-    assert_eq!(failed.error.map(|e| e.code), Some("attempts_exhausted".to_string()));
+    let error = failed.error.unwrap();
+    assert_eq!(error.code, "attempts_exhausted");
+    assert!(error.message.contains("lost 3 times"), "{}", error.message);
+}
+
+/// A node that starts again after a crash releases its jobs as lost runs, which count
+/// against the maximum attempts as expired leases do; a node shutting down gives them
+/// back at no cost.
+fn releases(b: &dyn Backend) {
+    let crashing = b.enqueue(&new_job(), 1_000_000).unwrap().id;
+    let restart = Release::Restart { max_attempts: 2 };
+    claim_until(b, crashing, "node-r");
+    assert!(b.release_node("node-r", restart).unwrap().contains(&crashing));
+    assert_eq!(b.get(crashing).unwrap().unwrap().status, Status::Queued, "the first crash of two");
+    claim_until(b, crashing, "node-r");
+    b.release_node("node-r", restart).unwrap();
+    let failed = b.get(crashing).unwrap().unwrap();
+    assert_eq!((failed.status, failed.attempts), (Status::Failed, 2), "{failed:?}");
+    assert_eq!(failed.error.map(|e| e.code).as_deref(), Some("attempts_exhausted"));
+
+    let stopped = b.enqueue(&new_job(), 1_000_000).unwrap().id;
+    for _ in 0..3 {
+        claim_until(b, stopped, "node-s");
+        b.release_node("node-s", Release::Shutdown).unwrap();
+        assert_eq!(b.get(stopped).unwrap().unwrap().status, Status::Queued);
+    }
+    claim_until(b, stopped, "node-s");
+    b.release_node("node-s", restart).unwrap();
+    let job = b.get(stopped).unwrap().unwrap();
+    assert_eq!((job.status, job.attempts), (Status::Queued, 4), "one lost run of two, after three shutdowns");
+    claim_until(b, stopped, "node-s");
+    b.cancel(stopped).unwrap();
+    b.release_node("node-s", restart).unwrap();
+    assert_eq!(b.get(stopped).unwrap().unwrap().status, Status::Canceled, "a cancel that was asked wins");
+}
+
+/// A heartbeat that no longer holds its job says who does, or that nobody does.
+fn heartbeats_say_who_holds_the_job(b: &dyn Backend) {
+    let job = b.enqueue(&new_job(), 1_000_000).unwrap().id;
+    let (_, first) = claim_until(b, job, "node-h");
+    b.release_node("node-h", Release::Shutdown).unwrap();
+    let lease = b.heartbeat(job, run("node-h", first), LEASE).unwrap();
+    assert_eq!(lease, Lease { holder: Holder::Nobody(Some(Status::Queued)), cancel_requested: false });
+    let (_, second) = claim_until(b, job, "node-i");
+    let lease = b.heartbeat(job, run("node-h", first), LEASE).unwrap();
+    assert_eq!(lease.holder, Holder::OtherRun { node: "node-i".into(), attempt: second });
+    b.finish(job, run("node-i", second), Outcome::Succeeded, Some(&Results::default()), None).unwrap();
+    let lease = b.heartbeat(job, run("node-i", second), LEASE).unwrap();
+    assert_eq!(lease.holder, Holder::Nobody(Some(Status::Succeeded)), "the run ended: nobody took it");
+    b.delete(job).unwrap();
+    let lease = b.heartbeat(job, run("node-i", second), LEASE).unwrap();
+    assert_eq!(lease, Lease { holder: Holder::Nobody(None), cancel_requested: true });
+}
+
+/// A node id is held by one process at a time while that process is alive. (The
+/// embedded store in a data directory also locks the directory, and then takes every
+/// registration it finds for a process that has ended; this suite runs it in memory.)
+fn node_registry(b: &dyn Backend) {
+    b.register_node("node-reg", "first", LEASE).unwrap();
+    b.register_node("node-reg", "first", LEASE).unwrap();
+    match b.register_node("node-reg", "second", LEASE) {
+        Err(StoreError::InUse(message)) => {
+            assert!(message.starts_with("node id node-reg is in use by a live node (last seen 0 s ago)"), "{message}");
+            assert!(message.contains("another --node-id, or wait 30 s"), "{message}");
+        }
+        other => panic!("a live node's id was taken: {other:?}"),
+    }
+    assert!(b.touch_node("node-reg", "first").unwrap());
+    assert!(!b.touch_node("node-reg", "second").unwrap(), "not its id");
+    // A clean shutdown frees the id at once.
+    b.unregister_node("node-reg", "first").unwrap();
+    b.register_node("node-reg", "second", LEASE).unwrap();
+    // A holder silent for a lease is taken for gone.
+    std::thread::sleep(Duration::from_millis(30));
+    b.register_node("node-reg", "third", Duration::from_millis(20)).unwrap();
+    assert!(!b.touch_node("node-reg", "second").unwrap(), "taken over");
+    assert!(b.touch_node("node-reg", "third").unwrap());
+    // A registration that went missing is made again by the next refresh.
+    b.unregister_node("node-reg", "third").unwrap();
+    assert!(b.touch_node("node-reg", "third").unwrap());
 }
 
 fn listing(b: &dyn Backend) {
