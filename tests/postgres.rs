@@ -171,3 +171,46 @@ async fn the_node_refuses_writes_while_the_database_is_away_and_recovers() {
     assert_eq!(j["status"], "succeeded");
     n.stop();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_node_with_a_live_nodes_id_refuses_to_start_and_leaves_its_job_running() {
+    let made = tokio::task::spawn_blocking(|| fresh_database("duplicate_node_id")).await.unwrap();
+    let Some(url) = made else { return };
+    let owned: Vec<String> =
+        ["--database", url.as_str(), "--workers", "1", "--lease-seconds", "6"].iter().map(|a| a.to_string()).collect();
+    let args: Vec<&str> = owned.iter().map(String::as_str).collect();
+    let refused = |owned: Vec<String>| {
+        tokio::task::spawn_blocking(move || {
+            node::refused_start("dup", &owned.iter().map(String::as_str).collect::<Vec<_>>())
+        })
+    };
+    let a = Node::start("dup", &args);
+    let id = submit(&a.base, &endless_scene()).await;
+    let before = wait_for(&a.base, &id, Duration::from_secs(60), |j| {
+        j["status"] == "running" && j["progress"]["shots"].as_u64() > Some(0)
+    })
+    .await;
+
+    let printed = refused(owned.clone()).await.unwrap();
+    assert!(printed.contains("node id dup is in use by a live node (last seen"), "{printed}");
+    assert!(printed.contains("give this node another --node-id, or wait"), "{printed}");
+    let shots = before["progress"]["shots"].as_u64().unwrap();
+    let j = wait_for(&a.base, &id, Duration::from_secs(30), |j| j["progress"]["shots"].as_u64() > Some(shots)).await;
+    assert_eq!((j["status"].as_str(), j["attempts"].as_u64()), (Some("running"), Some(1)), "untouched: {j}");
+
+    // Killed, the node keeps its id until a lease has passed; then a new process takes
+    // it, and reruns the job it was running.
+    a.kill();
+    let printed = refused(owned.clone()).await.unwrap();
+    assert!(printed.contains("in use by a live node"), "{printed}");
+    tokio::time::sleep(Duration::from_secs(6)).await;
+    let b = Node::start("dup", &args);
+    let j = wait_for(&b.base, &id, Duration::from_secs(60), |j| j["status"] == "running" && j["attempts"] == 2).await;
+    assert_eq!(j["node"], "dup");
+    let r = client().post(format!("{}/v1/jobs/{id}/cancel", b.base)).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    wait_for(&b.base, &id, Duration::from_secs(20), finished).await;
+    // Stopped cleanly, it frees its id at once.
+    b.stop();
+    Node::start("dup", &args).stop();
+}

@@ -1,11 +1,15 @@
-//! The embedded SQLite backend: the conformance suite every backend passes, and a
-//! database that survives being closed and opened again.
+//! The embedded SQLite backend: the conformance suite every backend passes, a database
+//! that survives being closed and opened again, one process per data directory, and a
+//! full disk that jobs can still be deleted from, whose freed space takes new jobs.
 
 mod common;
 
+use std::collections::VecDeque;
+use std::time::Duration;
+
 use common::conformance;
 use gnrad::store::sqlite::SqliteBackend;
-use gnrad::store::{Backend, Status};
+use gnrad::store::{Backend, JobId, Outcome, Results, Run, Status, StoreError};
 
 #[test]
 fn sqlite_backend_conforms() {
@@ -22,5 +26,166 @@ fn sqlite_survives_reopening() {
     };
     let backend = SqliteBackend::open(&dir).unwrap();
     assert_eq!(backend.get(id).unwrap().unwrap().status, Status::Queued);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A small tmpfs, unmounted when dropped: a disk that fills up for real.
+struct Tmpfs {
+    dir: std::path::PathBuf,
+}
+
+impl Tmpfs {
+    /// Mounts one of `mib` MiB, or says why it cannot (mounting needs privileges).
+    fn mount(mib: u32) -> Result<Tmpfs, String> {
+        let dir = common::temp_dir("tmpfs");
+        let out = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={mib}m"), "tmpfs"])
+            .arg(&dir)
+            .output()
+            .map_err(|e| format!("cannot run mount: {e}"))?;
+        if !out.status.success() {
+            let _ = std::fs::remove_dir(&dir);
+            return Err(String::from_utf8_lossy(&out.stderr).trim().to_string());
+        }
+        Ok(Tmpfs { dir })
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg("-l").arg(&self.dir).status();
+        let _ = std::fs::remove_dir(&self.dir);
+    }
+}
+
+/// Bytes no filesystem can compress.
+fn noise(len: usize, seed: u64) -> Vec<u8> {
+    let mut x = seed | 1;
+    (0..len)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as u8
+        })
+        .collect()
+}
+
+/// Queues a job, claims the oldest queued one and finishes it with an image of `bytes`;
+/// returns the finished job.
+fn store_finished_job(b: &SqliteBackend, bytes: usize, seed: u64) -> Result<JobId, StoreError> {
+    b.enqueue(&conformance::new_job(), 1_000_000)?;
+    let claimed = b.claim("node-a", Duration::from_secs(30))?.expect("a queued job");
+    let run = Run { node: "node-a", attempt: claimed.record.attempts };
+    let results = Results { artifacts: vec![("image.png".into(), noise(bytes, seed))] };
+    b.finish(claimed.record.id, run, Outcome::Succeeded, Some(&results), None)?;
+    Ok(claimed.record.id)
+}
+
+/// Fills the store with finished jobs of `bytes` until a write fails; returns them,
+/// oldest first, and the failure.
+fn fill(b: &SqliteBackend, bytes: usize) -> (VecDeque<JobId>, StoreError) {
+    let mut done = VecDeque::new();
+    loop {
+        match store_finished_job(b, bytes, done.len() as u64 + 7) {
+            Ok(id) => done.push_back(id),
+            Err(e) => return (done, e),
+        }
+        assert!(done.len() < 1000, "the store never filled up");
+    }
+}
+
+/// The bytes the store's files take on disk.
+fn store_bytes(dir: &std::path::Path) -> u64 {
+    ["gnrad.sqlite3", "gnrad.sqlite3-wal", "gnrad.sqlite3-shm"]
+        .iter()
+        .map(|f| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len()))
+        .sum()
+}
+
+#[test]
+fn delete_frees_space_on_a_full_disk_and_new_jobs_take_it() {
+    let disk = match Tmpfs::mount(8) {
+        Ok(disk) => disk,
+        Err(why) => {
+            eprintln!("\n*** SKIPPED delete_frees_space_on_a_full_disk_and_new_jobs_take_it: no tmpfs ({why}) ***\n");
+            return;
+        }
+    };
+    // Room the test gives back later, to see the reserve made whole again.
+    let filler = disk.dir.join("filler");
+    std::fs::write(&filler, noise(1 << 20, 1)).unwrap();
+    let reserve = 512 << 10;
+    let b = SqliteBackend::open_with_reserve(&disk.dir, reserve).unwrap();
+    assert_eq!(b.reserve_held(), reserve);
+
+    let (mut done, full) = fill(&b, 200_000);
+    assert!(matches!(full, StoreError::DiskFull(_)), "{full}");
+    assert!(done.len() >= 8, "{} jobs before the disk was full", done.len());
+    let again = store_finished_job(&b, 200_000, 3);
+    assert!(matches!(again, Err(StoreError::DiskFull(_))), "the disk stays full: {again:?}");
+
+    // A delete on the full disk.
+    let oldest = done.pop_front().unwrap();
+    b.delete(oldest).expect("a delete on a full disk");
+    assert!(b.get(oldest).unwrap().is_none());
+    let (pages, free) = b.pages().unwrap();
+    println!(
+        "full 8 MiB disk: {} jobs of 200 kB; after one delete, {free} of {pages} database pages free, reserve {} of {reserve} bytes",
+        done.len() + 1,
+        b.reserve_held()
+    );
+    assert!(free * 4096 >= 150_000, "the deleted job's pages are free for new data: {free}");
+
+    // New jobs take the deleted ones' space, delete after delete, and the files do not grow.
+    let before = store_bytes(&disk.dir);
+    for k in 0..12 {
+        let id = store_finished_job(&b, 150_000, 1000 + k).unwrap_or_else(|e| panic!("new job {k}: {e}"));
+        done.push_back(id);
+        b.delete(done.pop_front().unwrap()).unwrap_or_else(|e| panic!("delete {k}: {e}"));
+    }
+    assert!(store_bytes(&disk.dir) <= before + (64 << 10), "{} -> {}", before, store_bytes(&disk.dir));
+
+    // Once there is room again, the reserve is made whole (tried every 2 s at most).
+    std::fs::remove_file(&filler).unwrap();
+    std::thread::sleep(Duration::from_millis(2100));
+    b.evict_finished(1_000_000).unwrap();
+    assert_eq!(b.reserve_held(), reserve);
+}
+
+#[test]
+fn a_deleted_jobs_pages_take_new_jobs_in_a_database_that_cannot_grow() {
+    let dir = common::temp_dir("capped");
+    let b = SqliteBackend::open(&dir).unwrap();
+    let (pages, _) = b.pages().unwrap();
+    b.cap_pages(pages + 400).unwrap();
+    let (mut done, full) = fill(&b, 100_000);
+    assert!(matches!(full, StoreError::DiskFull(_)), "{full}");
+    let oldest = done.pop_front().unwrap();
+    b.delete(oldest).unwrap();
+    let (capped, free) = b.pages().unwrap();
+    assert!(free >= 24, "{free} pages free");
+    for k in 0..20 {
+        done.push_back(store_finished_job(&b, 90_000, 2000 + k).unwrap_or_else(|e| panic!("new job {k}: {e}")));
+        b.delete(done.pop_front().unwrap()).unwrap();
+    }
+    assert_eq!(b.pages().unwrap().0, capped, "the database did not grow");
+    drop(b);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_second_store_on_a_data_directory_is_refused_until_the_first_closes() {
+    let dir = common::temp_dir("locked");
+    let first = SqliteBackend::open(&dir).unwrap();
+    match SqliteBackend::open(&dir) {
+        Err(StoreError::InUse(message)) => {
+            assert!(message.contains("is in use by another gnrad process"), "{message}");
+        }
+        Err(e) => panic!("{e}"),
+        Ok(_) => panic!("two stores on one data directory"),
+    }
+    drop(first);
+    SqliteBackend::open(&dir).expect("free once the first store is closed");
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -17,8 +17,11 @@ pub const RESERVE_FILE: &str = "gnrad.reserve";
 /// the write-ahead log and the database on a full disk.
 pub const DEFAULT_RESERVE_BYTES: u64 = 16 << 20;
 
+/// On a small filesystem the reserve takes at most this fraction of it.
+const MOST_OF_FILESYSTEM: u64 = 16;
+
 /// A reserve the disk could not hold at full size is topped up at most this often.
-const TOP_UP_EVERY: Duration = Duration::from_secs(5);
+const TOP_UP_EVERY: Duration = Duration::from_secs(2);
 
 const CHUNK: usize = 64 << 10;
 
@@ -27,6 +30,33 @@ pub struct DiskReserve {
     bytes: u64,
     /// When a top-up last stopped short (the disk was full).
     short_at: Mutex<Option<Instant>>,
+}
+
+/// The reserve for a data directory in `dir`: [`DEFAULT_RESERVE_BYTES`], or a sixteenth
+/// of a smaller filesystem.
+pub fn size_for(dir: &Path) -> u64 {
+    filesystem_bytes(dir).map_or(DEFAULT_RESERVE_BYTES, |total| (total / MOST_OF_FILESYSTEM).min(DEFAULT_RESERVE_BYTES))
+}
+
+#[cfg(unix)]
+fn filesystem_bytes(dir: &Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    let mut stats = std::mem::MaybeUninit::<libc::statvfs>::zeroed();
+    // SAFETY: `path` is NUL-terminated and `stats` is a statvfs buffer, which statvfs
+    // fills when it returns 0.
+    let stats = unsafe {
+        if libc::statvfs(path.as_ptr(), stats.as_mut_ptr()) != 0 {
+            return None;
+        }
+        stats.assume_init()
+    };
+    Some((stats.f_blocks as u64).saturating_mul(stats.f_frsize as u64))
+}
+
+#[cfg(not(unix))]
+fn filesystem_bytes(_dir: &Path) -> Option<u64> {
+    None
 }
 
 impl DiskReserve {
@@ -148,6 +178,8 @@ mod tests {
         assert!(!reserve.release(), "nothing left to release");
         reserve.top_up();
         assert_eq!(reserve.held(), 200_000);
+        let size = size_for(&dir);
+        assert!(size > 0 && size <= DEFAULT_RESERVE_BYTES, "{size}");
         let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -15,7 +15,7 @@ use rusqlite::{params, Connection, OptionalExtension, Row, Transaction, Transact
 use uuid::Uuid;
 
 use super::dir_lock::DirLock;
-use super::disk_reserve::{DiskReserve, DEFAULT_RESERVE_BYTES};
+use super::disk_reserve::{self, DiskReserve};
 use super::nodes::{age, may_register, Registration};
 use super::rows::{self, JobRow, COLUMNS};
 use super::runs::{finish_status, heartbeat_lease, lost_run, release_limit, LostRun};
@@ -139,10 +139,12 @@ fn status_in(conn: &Connection, id: &str) -> Result<Status, StoreError> {
 }
 
 impl SqliteBackend {
-    /// Opens (creating if needed) `dir/gnrad.sqlite3`, with a disk reserve of the
-    /// default size.
+    /// Opens (creating if needed) `dir/gnrad.sqlite3`, with a disk reserve of
+    /// [`disk_reserve::size_for`] its filesystem.
     pub fn open(dir: &Path) -> Result<SqliteBackend, StoreError> {
-        SqliteBackend::open_with_reserve(dir, DEFAULT_RESERVE_BYTES)
+        std::fs::create_dir_all(dir)
+            .map_err(|e| StoreError::Unavailable(format!("cannot create {}: {e}", dir.display())))?;
+        SqliteBackend::open_with_reserve(dir, disk_reserve::size_for(dir))
     }
 
     /// Opens `dir/gnrad.sqlite3`, keeping `reserve_bytes` of disk back for deletes on a
@@ -152,6 +154,12 @@ impl SqliteBackend {
             .map_err(|e| StoreError::Unavailable(format!("cannot create {}: {e}", dir.display())))?;
         let lock = DirLock::acquire(dir)?;
         let conn = Connection::open(dir.join("gnrad.sqlite3"))?;
+        // A log that fills the disk before its checkpoint leaves that checkpoint to grow
+        // the database; checkpointing once the log holds a quarter of the reserve keeps
+        // what is left to grow within the reserve, so a delete can still get through.
+        let page: i64 = conn.query_row("PRAGMA page_size", [], |r| r.get(0))?;
+        let checkpoint_pages = (reserve_bytes as i64 / 4 / page.max(512)).clamp(16, 1000);
+        conn.pragma_update(None, "wal_autocheckpoint", checkpoint_pages)?;
         let mut backend = SqliteBackend::init(conn)?;
         backend.reserve = Some(DiskReserve::new(dir, reserve_bytes));
         backend.dir_lock = lock;
@@ -182,6 +190,22 @@ impl SqliteBackend {
     /// The bytes of disk held back for deletes now (0 in memory, or once given up).
     pub fn reserve_held(&self) -> u64 {
         self.reserve.as_ref().map_or(0, DiskReserve::held)
+    }
+
+    /// The database's pages, and how many of them are free (deleted jobs' space, which
+    /// new data takes before the file grows).
+    pub fn pages(&self) -> Result<(u64, u64), StoreError> {
+        let conn = self.lock();
+        let count: i64 = conn.query_row("PRAGMA page_count", [], |r| r.get(0))?;
+        let free: i64 = conn.query_row("PRAGMA freelist_count", [], |r| r.get(0))?;
+        Ok((count as u64, free as u64))
+    }
+
+    /// Caps the database at `pages` pages (SQLite's `max_page_count`): a disk full for
+    /// this database alone, for tests.
+    pub fn cap_pages(&self, pages: u64) -> Result<(), StoreError> {
+        self.lock().query_row(&format!("PRAGMA max_page_count = {pages}"), [], |_| Ok(()))?;
+        Ok(())
     }
 
     /// Whether only this process serves the store (its directory is locked): then every

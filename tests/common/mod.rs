@@ -7,6 +7,7 @@
 pub mod conformance;
 pub mod http;
 pub mod jobs;
+pub mod logs;
 pub mod node;
 pub mod scripts;
 pub mod server;
@@ -14,6 +15,7 @@ pub mod solve;
 
 pub use http::{client, Client, Response};
 pub use jobs::*;
+pub use logs::Logs;
 pub use node::Node;
 pub use scripts::*;
 pub use server::{fresh_config, Server};

@@ -65,6 +65,41 @@ impl Node {
     }
 }
 
+/// Runs `gnrad serve` as `name` with `args` where it must refuse to start, and returns
+/// what it printed; panics if it is still running after 30 s (it started serving).
+pub fn refused_start(name: &str, args: &[&str]) -> String {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gnrad"))
+        .arg("serve")
+        .args(["--addr", "127.0.0.1:0", "--node-id", name])
+        .args(args)
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("gnrad starts");
+    let mut stderr = child.stderr.take().expect("stderr is piped");
+    let printed = std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut text);
+        text
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            break status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{name} started, where it should have refused: {}", printed.join().unwrap_or_default());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let text = printed.join().unwrap_or_default();
+    assert!(!status.success(), "{name} exited with {status}: {text}");
+    text
+}
+
 impl Drop for Node {
     fn drop(&mut self) {
         let _ = self.child.kill();
