@@ -105,7 +105,11 @@ async fn a_clean_shutdown_gives_the_running_job_back_at_no_cost_to_its_attempts(
     node.kill();
     let node = Node::start("solo", &args);
     let j = wait_for(&node.base, &id, Duration::from_secs(20), finished).await;
-    assert_eq!((j["status"].as_str(), j["error"]["code"].as_str()), (Some("failed"), Some("attempts_exhausted")), "{j}");
+    assert_eq!(
+        (j["status"].as_str(), j["error"]["code"].as_str()),
+        (Some("failed"), Some("attempts_exhausted")),
+        "{j}"
+    );
     node.stop();
     let _ = std::fs::remove_dir_all(data);
 }

@@ -131,7 +131,8 @@ fn delete_frees_space_on_a_full_disk_and_new_jobs_take_it() {
     assert!(b.get(oldest).unwrap().is_none());
     let (pages, free) = b.pages().unwrap();
     println!(
-        "full 8 MiB disk: {} jobs of 200 kB; after one delete, {free} of {pages} database pages free, reserve {} of {reserve} bytes",
+        "full 8 MiB disk: {} jobs of 200 kB; after one delete, {free} of {pages} database pages free, reserve {} of \
+         {reserve} bytes",
         done.len() + 1,
         b.reserve_held()
     );
@@ -187,5 +188,26 @@ fn a_second_store_on_a_data_directory_is_refused_until_the_first_closes() {
     }
     drop(first);
     SqliteBackend::open(&dir).expect("free once the first store is closed");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_database_from_before_lost_runs_and_nodes_opens_and_counts_them() {
+    let dir = common::temp_dir("upgrade");
+    let id = {
+        let b = SqliteBackend::open(&dir).unwrap();
+        b.enqueue(&conformance::new_job(), 10).unwrap().id
+    };
+    {
+        let old = rusqlite::Connection::open(dir.join("gnrad.sqlite3")).unwrap();
+        old.execute_batch("ALTER TABLE jobs DROP COLUMN lost_runs; DROP TABLE nodes;").unwrap();
+    }
+    let b = SqliteBackend::open(&dir).unwrap();
+    b.register_node("node-a", "one", Duration::from_secs(10)).unwrap();
+    let claimed = b.claim("node-a", Duration::from_secs(10)).unwrap().unwrap();
+    assert_eq!(claimed.record.id, id);
+    b.release_node("node-a", gnrad::store::Release::Restart { max_attempts: 1 }).unwrap();
+    assert_eq!(b.get(id).unwrap().unwrap().status, Status::Failed, "its one lost run was its last");
+    drop(b);
     let _ = std::fs::remove_dir_all(dir);
 }

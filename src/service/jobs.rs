@@ -104,11 +104,12 @@ impl Jobs {
         backend.register_node(&config.node, &instance, config.lease)?;
         match backend.release_node(&config.node, Release::Restart { max_attempts: config.max_attempts }) {
             Ok(ids) if !ids.is_empty() => {
-                tracing::info!(node = %config.node, jobs = ids.len(), "the jobs this node was running when it stopped were requeued (or failed after their last attempt)")
+                let (node, jobs) = (&config.node, ids.len());
+                tracing::info!(%node, jobs, "requeued the jobs this node was running (failed those on their last attempt)")
             }
             Ok(_) => {}
             // Their leases expire, and the maintenance rounds requeue them then.
-            Err(e) => tracing::warn!(node = %config.node, "the jobs this node was running are left for their leases to expire: {e}"),
+            Err(e) => tracing::warn!(node = %config.node, "the jobs this node was running wait for their leases: {e}"),
         }
         Ok(Arc::new(Jobs {
             backend,
@@ -476,9 +477,13 @@ impl Jobs {
             run.lost = true;
         }
         match &lease.holder {
-            Holder::OtherRun { node, attempt: theirs } if *node != self.config.node => {
-                tracing::warn!(job = %id, attempt, holder = %node, holder_attempt = theirs, "lease lost to another node; stopping this run")
-            }
+            Holder::OtherRun { node, attempt: theirs } if *node != self.config.node => tracing::warn!(
+                job = %id,
+                attempt,
+                holder = %node,
+                holder_attempt = theirs,
+                "lease lost to another node; stopping this run"
+            ),
             Holder::OtherRun { attempt: theirs, .. } => tracing::warn!(
                 job = %id,
                 attempt,

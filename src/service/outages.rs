@@ -61,12 +61,9 @@ impl Outages {
     pub fn failed(&self, op: Operation, error: &dyn Display) {
         match self.failure_at(op, Instant::now()) {
             Some(Note::Started) => tracing::warn!("cannot {}: {error}", op.doing()),
-            Some(Note::Lasting { failures, lasting }) => tracing::warn!(
-                failures,
-                seconds = lasting.as_secs(),
-                "still cannot {}: {error}",
-                op.doing()
-            ),
+            Some(Note::Lasting { failures, lasting }) => {
+                tracing::warn!(failures, seconds = lasting.as_secs(), "still cannot {}: {error}", op.doing())
+            }
             Some(Note::Ended { .. }) | None => {}
         }
     }

@@ -7,7 +7,8 @@
 //! through [`state::transition`], inside a transaction, so all backends agree on the job
 //! lifecycle. Writes by a worker (progress, frames, the result) name the run holding the
 //! job's lease and are refused from any other ([`runs`]): a node that lost its lease
-//! cannot overwrite the rerun.
+//! cannot overwrite the rerun. A node id is held by one live process at a time
+//! ([`nodes`]), so a second process started under it cannot take the first's jobs.
 
 pub mod dir_lock;
 pub mod disk_reserve;
@@ -235,8 +236,9 @@ pub trait Backend: Send + Sync {
     ) -> Result<(), StoreError>;
     /// Cancels: a queued job at once; a running one is flagged for its node to stop.
     fn cancel(&self, id: JobId) -> Result<JobRecord, StoreError>;
-    /// Requeues running jobs whose lease has expired (their node died); a job that has
-    /// used `max_attempts` fails instead. Returns the jobs touched.
+    /// Requeues running jobs whose lease has expired (their node died): each is a lost
+    /// run, and a job whose lost runs reach `max_attempts` fails instead. Returns the
+    /// jobs touched.
     fn requeue_expired(&self, max_attempts: u32) -> Result<Vec<JobId>, StoreError>;
     /// Gives back every job `node` was running: requeued, or (a lost run that used the
     /// job's last attempt, at a restart after a crash) failed. Returns the jobs touched.

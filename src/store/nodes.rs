@@ -25,7 +25,9 @@ pub fn may_register(
     lease: Duration,
 ) -> Result<(), StoreError> {
     match held {
-        Some(h) if h.instance != instance && h.seen_ago < lease => Err(StoreError::InUse(in_use_message(node, h, lease))),
+        Some(h) if h.instance != instance && h.seen_ago < lease => {
+            Err(StoreError::InUse(in_use_message(node, h, lease)))
+        }
         _ => Ok(()),
     }
 }
@@ -33,8 +35,8 @@ pub fn may_register(
 fn in_use_message(node: &str, held: &Registration, lease: Duration) -> String {
     let wait = (lease - held.seen_ago).as_secs_f64().ceil() as u64;
     format!(
-        "node id {node} is in use by a live node (last seen {} s ago); give this node another --node-id, or wait {wait} s \
-         if that node is gone",
+        "node id {node} is in use by a live node (last seen {} s ago); give this node another --node-id, or wait \
+         {wait} s if that node is gone",
         held.seen_ago.as_secs()
     )
 }

@@ -9,8 +9,8 @@ use std::time::Duration;
 use ::postgres::{Client, NoTls, Row, Transaction};
 use uuid::Uuid;
 
-use super::rows::{self, JobRow, COLUMNS};
 use super::nodes::{may_register, Registration};
+use super::rows::{self, JobRow, COLUMNS};
 use super::runs::{finish_status, heartbeat_lease, lost_run, release_limit, LostRun};
 use super::state::{transition, Effect, Event};
 use super::*;
@@ -54,9 +54,15 @@ CREATE TABLE IF NOT EXISTS gnrad_artifacts (
 ";
 
 /// What databases made before them lack: the lost-run count and the node registry
-/// ([`super::nodes`]), whose times are the database's clock.
+/// ([`super::nodes`]), whose times are the database's clock. The column is looked for
+/// first, as adding it locks the jobs table, even when it is there, against other nodes.
 const UPGRADE: &str = "
-ALTER TABLE gnrad_jobs ADD COLUMN IF NOT EXISTS lost_runs INTEGER NOT NULL DEFAULT 0;
+DO $$ BEGIN
+    IF NOT EXISTS (SELECT 1 FROM information_schema.columns
+                   WHERE table_schema = current_schema() AND table_name = 'gnrad_jobs' AND column_name = 'lost_runs') THEN
+        ALTER TABLE gnrad_jobs ADD COLUMN lost_runs INTEGER NOT NULL DEFAULT 0;
+    END IF;
+END $$;
 CREATE TABLE IF NOT EXISTS gnrad_nodes (
     node     TEXT PRIMARY KEY,
     instance TEXT NOT NULL,
@@ -248,7 +254,8 @@ impl Backend for PostgresBackend {
             let found = match row {
                 Some(row) => {
                     let status: String = row.try_get(0)?;
-                    let status = Status::parse(&status).ok_or_else(|| StoreError::Corrupt(format!("status {status}")))?;
+                    let status =
+                        Status::parse(&status).ok_or_else(|| StoreError::Corrupt(format!("status {status}")))?;
                     let (node, attempts): (Option<String>, i32) = (row.try_get(1)?, row.try_get(2)?);
                     heartbeat_lease(run, Some(status), node.as_deref(), attempts.into(), row.try_get(3)?)
                 }
@@ -398,7 +405,8 @@ impl Backend for PostgresBackend {
         self.tx(|tx| {
             // A row to lock, so nodes starting at once under one id take turns.
             tx.execute(
-                "INSERT INTO gnrad_nodes (node, instance, seen) VALUES ($1, '', to_timestamp(0)) ON CONFLICT (node) DO NOTHING",
+                "INSERT INTO gnrad_nodes (node, instance, seen) VALUES ($1, '', to_timestamp(0))
+                 ON CONFLICT (node) DO NOTHING",
                 &[&node],
             )?;
             let row = tx.query_one(

@@ -148,7 +148,10 @@ mod tests {
     fn a_lost_run_is_canceled_failed_or_requeued() {
         let limit = Some(3);
         assert_eq!(lost_run(Status::Running, 0, true, limit).unwrap(), (Status::Canceled, LostRun::Canceled));
-        assert_eq!(lost_run(Status::Running, 1, false, limit).unwrap(), (Status::Queued, LostRun::Requeued { lost: true }));
+        assert_eq!(
+            lost_run(Status::Running, 1, false, limit).unwrap(),
+            (Status::Queued, LostRun::Requeued { lost: true })
+        );
         let (to, end) = lost_run(Status::Running, 2, false, limit).unwrap();
         assert_eq!(to, Status::Failed);
         let LostRun::Failed(error) = end else { panic!("{end:?}") };
@@ -160,7 +163,10 @@ mod tests {
     #[test]
     fn a_run_given_back_at_shutdown_never_fails_its_job_and_is_not_counted() {
         let limit = release_limit(Release::Shutdown);
-        assert_eq!(lost_run(Status::Running, 99, false, limit).unwrap(), (Status::Queued, LostRun::Requeued { lost: false }));
+        assert_eq!(
+            lost_run(Status::Running, 99, false, limit).unwrap(),
+            (Status::Queued, LostRun::Requeued { lost: false })
+        );
         assert_eq!(lost_run(Status::Running, 0, true, limit).unwrap().1, LostRun::Canceled);
         let restart = release_limit(Release::Restart { max_attempts: 2 });
         assert!(matches!(lost_run(Status::Running, 1, false, restart).unwrap().1, LostRun::Failed(_)));

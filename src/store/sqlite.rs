@@ -2,16 +2,15 @@
 //! artifacts (as blobs) in it, so a restart on the same directory loses nothing. One
 //! process at a time serves a directory ([`DirLock`]).
 //!
-//! A full disk: a write that fails for want of space is tried once more after a
-//! checkpoint (the write-ahead log then starts over in the space it already has, and a
-//! deleted job's pages, on SQLite's freelist, take new data); a delete or an eviction
-//! may also give up the [`DiskReserve`], so space can always be freed through the API.
+//! Every write goes through [`full_disk`], so a full disk still lets jobs be deleted.
+
+mod full_disk;
 
 use std::path::Path;
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, SystemTime};
 
-use rusqlite::{params, Connection, OptionalExtension, Row, Transaction, TransactionBehavior};
+use rusqlite::{params, Connection, OptionalExtension, Row};
 use uuid::Uuid;
 
 use super::dir_lock::DirLock;
@@ -76,15 +75,6 @@ pub struct SqliteBackend {
     /// Held while the store is open (declared after `conn`, so it is released after the
     /// database is closed).
     dir_lock: Option<DirLock>,
-}
-
-impl From<rusqlite::Error> for StoreError {
-    fn from(e: rusqlite::Error) -> StoreError {
-        if e.sqlite_error_code() == Some(rusqlite::ErrorCode::DiskFull) {
-            return StoreError::DiskFull(e.to_string());
-        }
-        StoreError::Unavailable(e.to_string())
-    }
 }
 
 fn now_ms() -> i64 {
@@ -154,12 +144,7 @@ impl SqliteBackend {
             .map_err(|e| StoreError::Unavailable(format!("cannot create {}: {e}", dir.display())))?;
         let lock = DirLock::acquire(dir)?;
         let conn = Connection::open(dir.join("gnrad.sqlite3"))?;
-        // A log that fills the disk before its checkpoint leaves that checkpoint to grow
-        // the database; checkpointing once the log holds a quarter of the reserve keeps
-        // what is left to grow within the reserve, so a delete can still get through.
-        let page: i64 = conn.query_row("PRAGMA page_size", [], |r| r.get(0))?;
-        let checkpoint_pages = (reserve_bytes as i64 / 4 / page.max(512)).clamp(16, 1000);
-        conn.pragma_update(None, "wal_autocheckpoint", checkpoint_pages)?;
+        full_disk::checkpoint_within(&conn, reserve_bytes)?;
         let mut backend = SqliteBackend::init(conn)?;
         backend.reserve = Some(DiskReserve::new(dir, reserve_bytes));
         backend.dir_lock = lock;
@@ -192,49 +177,10 @@ impl SqliteBackend {
         self.reserve.as_ref().map_or(0, DiskReserve::held)
     }
 
-    /// The database's pages, and how many of them are free (deleted jobs' space, which
-    /// new data takes before the file grows).
-    pub fn pages(&self) -> Result<(u64, u64), StoreError> {
-        let conn = self.lock();
-        let count: i64 = conn.query_row("PRAGMA page_count", [], |r| r.get(0))?;
-        let free: i64 = conn.query_row("PRAGMA freelist_count", [], |r| r.get(0))?;
-        Ok((count as u64, free as u64))
-    }
-
-    /// Caps the database at `pages` pages (SQLite's `max_page_count`): a disk full for
-    /// this database alone, for tests.
-    pub fn cap_pages(&self, pages: u64) -> Result<(), StoreError> {
-        self.lock().query_row(&format!("PRAGMA max_page_count = {pages}"), [], |_| Ok(()))?;
-        Ok(())
-    }
-
     /// Whether only this process serves the store (its directory is locked): then every
     /// node registration found in it is of a process that has ended.
     fn locked(&self) -> bool {
         self.dir_lock.is_some()
-    }
-
-    /// Runs `f` in a write transaction. One that fails for want of disk space is tried
-    /// again after a checkpoint (the log may then start over in its own space); one that
-    /// `frees_space` may then also give up the disk reserve for a last try.
-    fn write<T>(&self, frees_space: bool, f: impl Fn(&Transaction) -> Result<T, StoreError>) -> Result<T, StoreError> {
-        let mut conn = self.lock();
-        let mut result = transact(&mut conn, &f);
-        if matches!(result, Err(StoreError::DiskFull(_))) {
-            checkpoint(&conn);
-            result = transact(&mut conn, &f);
-        }
-        if frees_space {
-            let reserve = self.reserve.as_ref();
-            if matches!(result, Err(StoreError::DiskFull(_))) && reserve.is_some_and(DiskReserve::release) {
-                checkpoint(&conn);
-                result = transact(&mut conn, &f);
-            }
-            if result.is_ok() {
-                reserve.map(DiskReserve::top_up);
-            }
-        }
-        result
     }
 }
 
@@ -247,19 +193,6 @@ fn migrate(conn: &Connection) -> Result<(), StoreError> {
     }
     conn.execute_batch(NODES_SCHEMA)?;
     Ok(())
-}
-
-fn transact<T>(conn: &mut Connection, f: &impl Fn(&Transaction) -> Result<T, StoreError>) -> Result<T, StoreError> {
-    let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
-    let value = f(&tx)?;
-    tx.commit()?;
-    Ok(value)
-}
-
-/// Copies the log into the database, so the next write starts the log over; on a full
-/// disk this may fail, and the write after it says so.
-fn checkpoint(conn: &Connection) {
-    let _ = conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()));
 }
 
 impl Backend for SqliteBackend {
