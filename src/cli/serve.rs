@@ -52,6 +52,10 @@ pub struct ServeArgs {
     /// Runs a job gets (each lost node costs one) before it is failed.
     #[arg(long, default_value_t = 3, env = "GNRAD_MAX_ATTEMPTS")]
     pub max_attempts: u32,
+    /// MiB of disk the embedded store keeps back so jobs can be deleted on a full disk
+    /// (at most a sixteenth of the filesystem; 0: none).
+    #[arg(long, default_value_t = Config::default().disk_reserve >> 20, env = "GNRAD_DISK_RESERVE_MIB")]
+    pub disk_reserve_mib: u64,
 }
 
 impl ServeArgs {
@@ -78,6 +82,7 @@ impl ServeArgs {
             node_id: self.node_id.clone().unwrap_or_else(|| service::default_node_id(self.addr.port())),
             lease: std::time::Duration::from_secs(self.lease_seconds.max(1)),
             max_attempts: self.max_attempts.max(1),
+            disk_reserve: self.disk_reserve_mib.saturating_mul(1 << 20),
             ..defaults
         })
     }

@@ -65,6 +65,9 @@ pub struct Config {
     pub lease: Duration,
     /// Runs a job gets before it is failed.
     pub max_attempts: u32,
+    /// Bytes of disk the embedded store keeps back, so jobs can still be deleted when
+    /// the disk is full (at most a sixteenth of its filesystem; 0: none).
+    pub disk_reserve: u64,
 }
 
 impl Default for Config {
@@ -84,6 +87,7 @@ impl Default for Config {
             node_id: default_node_id(8080),
             lease: Duration::from_secs(10),
             max_attempts: 3,
+            disk_reserve: crate::store::disk_reserve::DEFAULT_RESERVE_BYTES,
         }
     }
 }
@@ -181,7 +185,7 @@ fn open_backend(config: &Config) -> anyhow::Result<Arc<dyn Backend>> {
         }
         None => {
             tracing::info!(dir = %config.data_dir.display(), "job store: embedded SQLite");
-            Arc::new(SqliteBackend::open(&config.data_dir)?)
+            Arc::new(SqliteBackend::open_with_reserve(&config.data_dir, config.disk_reserve)?)
         }
     })
 }

@@ -32,10 +32,10 @@ pub struct DiskReserve {
     short_at: Mutex<Option<Instant>>,
 }
 
-/// The reserve for a data directory in `dir`: [`DEFAULT_RESERVE_BYTES`], or a sixteenth
-/// of a smaller filesystem.
-pub fn size_for(dir: &Path) -> u64 {
-    filesystem_bytes(dir).map_or(DEFAULT_RESERVE_BYTES, |total| (total / MOST_OF_FILESYSTEM).min(DEFAULT_RESERVE_BYTES))
+/// The reserve for a data directory in `dir`: `wanted` bytes, or a sixteenth of a
+/// filesystem too small for that.
+pub fn size_for(dir: &Path, wanted: u64) -> u64 {
+    filesystem_bytes(dir).map_or(wanted, |total| (total / MOST_OF_FILESYSTEM).min(wanted))
 }
 
 #[cfg(unix)]
@@ -178,7 +178,7 @@ mod tests {
         assert!(!reserve.release(), "nothing left to release");
         reserve.top_up();
         assert_eq!(reserve.held(), 200_000);
-        let size = size_for(&dir);
+        let size = size_for(&dir, DEFAULT_RESERVE_BYTES);
         assert!(size > 0 && size <= DEFAULT_RESERVE_BYTES, "{size}");
         let _ = std::fs::remove_dir_all(dir);
     }

@@ -129,24 +129,26 @@ fn status_in(conn: &Connection, id: &str) -> Result<Status, StoreError> {
 }
 
 impl SqliteBackend {
-    /// Opens (creating if needed) `dir/gnrad.sqlite3`, with a disk reserve of
-    /// [`disk_reserve::size_for`] its filesystem.
+    /// Opens (creating if needed) `dir/gnrad.sqlite3`, with a disk reserve of the
+    /// default size.
     pub fn open(dir: &Path) -> Result<SqliteBackend, StoreError> {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| StoreError::Unavailable(format!("cannot create {}: {e}", dir.display())))?;
-        SqliteBackend::open_with_reserve(dir, disk_reserve::size_for(dir))
+        SqliteBackend::open_with_reserve(dir, disk_reserve::DEFAULT_RESERVE_BYTES)
     }
 
-    /// Opens `dir/gnrad.sqlite3`, keeping `reserve_bytes` of disk back for deletes on a
-    /// full disk; refused while another process serves `dir`.
+    /// Opens (creating if needed) `dir/gnrad.sqlite3`, keeping `reserve_bytes` of disk
+    /// back for deletes on a full disk (at most a sixteenth of the filesystem; 0: none).
+    /// Refused while another process serves `dir`.
     pub fn open_with_reserve(dir: &Path, reserve_bytes: u64) -> Result<SqliteBackend, StoreError> {
         std::fs::create_dir_all(dir)
             .map_err(|e| StoreError::Unavailable(format!("cannot create {}: {e}", dir.display())))?;
         let lock = DirLock::acquire(dir)?;
         let conn = Connection::open(dir.join("gnrad.sqlite3"))?;
-        full_disk::checkpoint_within(&conn, reserve_bytes)?;
+        let reserve_bytes = disk_reserve::size_for(dir, reserve_bytes);
+        if reserve_bytes > 0 {
+            full_disk::checkpoint_within(&conn, reserve_bytes)?;
+        }
         let mut backend = SqliteBackend::init(conn)?;
-        backend.reserve = Some(DiskReserve::new(dir, reserve_bytes));
+        backend.reserve = (reserve_bytes > 0).then(|| DiskReserve::new(dir, reserve_bytes));
         backend.dir_lock = lock;
         Ok(backend)
     }

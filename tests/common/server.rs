@@ -16,9 +16,10 @@ pub struct Server {
     done: Option<tokio::task::JoinHandle<anyhow::Result<()>>>,
 }
 
-/// The default configuration with a store of its own (a fresh data directory).
+/// The default configuration with a store of its own (a fresh data directory, with a
+/// small disk reserve: the directories of many tests add up).
 pub fn fresh_config(name: &str) -> Config {
-    Config { data_dir: temp_dir(name), ..Config::default() }
+    Config { data_dir: temp_dir(name), disk_reserve: 256 << 10, ..Config::default() }
 }
 
 impl Server {
