@@ -3,11 +3,17 @@
 //! server on `127.0.0.1:0`.
 //!
 //! One shutdown signal reaches everything: the HTTP server stops accepting, event
-//! streams end, and running solves stop at their next shot.
+//! streams end, and running solves stop at their next shot. Shutdown has a deadline
+//! (`shutdown_timeout`): connections still open then are closed, and workers still
+//! solving are not waited for (their jobs are requeued; the store refuses what such a
+//! run writes later, as it no longer holds the job).
 
 pub mod api;
+pub mod body;
+pub mod connection;
 pub mod events;
 pub mod jobs;
+pub mod listener;
 pub mod metrics;
 pub mod outages;
 pub mod problem;
@@ -65,6 +71,16 @@ pub struct Config {
     pub lease: Duration,
     /// Runs a job gets before it is failed.
     pub max_attempts: u32,
+    /// Open TCP connections at once (see [`listener`] for what happens beyond).
+    pub max_connections: usize,
+    /// Time for a request's headers to arrive, from its first byte.
+    pub header_timeout: Duration,
+    /// Time for a request's body to arrive, from its headers.
+    pub body_timeout: Duration,
+    /// An idle keep-alive connection (or one whose client stops reading) is closed after this.
+    pub idle_timeout: Duration,
+    /// Graceful shutdown's deadline: then open connections are closed and solves not waited for.
+    pub shutdown_timeout: Duration,
     /// Bytes of disk the embedded store keeps back, so jobs can still be deleted when
     /// the disk is full (at most a sixteenth of its filesystem; 0: none).
     pub disk_reserve: u64,
@@ -87,6 +103,11 @@ impl Default for Config {
             node_id: default_node_id(8080),
             lease: Duration::from_secs(10),
             max_attempts: 3,
+            max_connections: 1024,
+            header_timeout: Duration::from_secs(10),
+            body_timeout: Duration::from_secs(30),
+            idle_timeout: Duration::from_secs(60),
+            shutdown_timeout: Duration::from_secs(10),
             disk_reserve: crate::store::disk_reserve::DEFAULT_RESERVE_BYTES,
         }
     }
@@ -102,7 +123,8 @@ pub struct Shared {
 }
 
 /// Serves on `listener` until `shutdown` completes, then stops everything and returns
-/// once the workers have finished.
+/// once the connections have closed and the workers have finished, or at the shutdown
+/// deadline.
 pub async fn serve(
     listener: TcpListener,
     config: Config,
@@ -121,7 +143,7 @@ pub async fn serve(
         progress_every: Duration::from_secs(1),
     };
     let jobs = tokio::task::spawn_blocking(move || Jobs::new(backend, jobs_config)).await??;
-    let workers = worker::spawn(config.workers, jobs.clone());
+    let workers_done = workers_stopped(worker::spawn(config.workers, jobs.clone()));
     let maintenance = jobs.spawn_maintenance();
     let openapi: serde_json::Value = serde_yaml::from_str(OPENAPI_YAML)?;
     let (shutdown_tx, _) = watch::channel(false);
@@ -151,19 +173,55 @@ pub async fn serve(
 
     tracing::info!(addr = %listener.local_addr()?, workers = config.workers, node = %config.node_id, "gnrad serving");
     let stopping = shared.clone();
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            tracing::info!("shutting down: ending event streams, stopping solves");
-            stopping.shutdown.send_replace(true);
-            stopping.jobs.shutdown();
-        })
-        .await?;
+    let settings = listener::Settings {
+        max_connections: config.max_connections.max(1),
+        header_timeout: config.header_timeout,
+        body_timeout: config.body_timeout,
+        idle_timeout: config.idle_timeout,
+        shutdown_timeout: config.shutdown_timeout,
+    };
+    let deadline = listener::serve(listener, app, settings, async move {
+        shutdown.await;
+        tracing::info!("shutting down: ending event streams, stopping solves");
+        stopping.shutdown.send_replace(true);
+        stopping.jobs.shutdown();
+    })
+    .await;
     jobs.shutdown();
-    tokio::task::spawn_blocking(move || {
+    stop_workers(jobs, workers_done, maintenance, deadline).await?;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// Completes once every worker has returned. The workers are joined on a thread of
+/// their own, not a blocking task, which the runtime would wait for when it is dropped.
+fn workers_stopped(workers: Vec<std::thread::JoinHandle<()>>) -> tokio::sync::oneshot::Receiver<()> {
+    let (stopped, receiver) = tokio::sync::oneshot::channel();
+    let joining = std::thread::Builder::new().name("gnrad-join".into()).spawn(move || {
         for w in workers {
             let _ = w.join();
         }
+        let _ = stopped.send(());
+    });
+    if let Err(e) = joining {
+        tracing::warn!("cannot watch the workers stop: {e}");
+    }
+    receiver
+}
+
+/// Waits for the workers until `deadline`, then requeues this node's unfinished jobs. A
+/// worker still solving then is left to stop at its next shot: the store refuses its
+/// writes, since the run no longer holds the job.
+async fn stop_workers(
+    jobs: Arc<Jobs>,
+    stopped: tokio::sync::oneshot::Receiver<()>,
+    maintenance: Option<std::thread::JoinHandle<()>>,
+    deadline: std::time::Instant,
+) -> anyhow::Result<()> {
+    if !matches!(tokio::time::timeout_at(deadline.into(), stopped).await, Ok(Ok(()))) {
+        tracing::warn!("workers still solving at the shutdown deadline; requeueing their jobs");
+    }
+    tokio::task::spawn_blocking(move || {
         // Heartbeats went on while the workers finished storing; now they can stop.
         jobs.stop_maintenance();
         if let Some(m) = maintenance {
@@ -173,7 +231,6 @@ pub async fn serve(
         jobs.release_all();
     })
     .await?;
-    tracing::info!("stopped");
     Ok(())
 }
 
@@ -201,25 +258,30 @@ pub fn default_node_id(port: u16) -> String {
     format!("{host}:{port}")
 }
 
-/// Completes on SIGINT or SIGTERM.
-pub async fn shutdown_signal() {
-    let interrupt = tokio::signal::ctrl_c();
+/// Completes on SIGINT or SIGTERM. The handlers are installed when this is called, not
+/// when the future is first polled, so a signal that arrives just after start still
+/// shuts down gracefully instead of killing the process.
+pub fn shutdown_signal() -> impl Future<Output = ()> + Send + 'static {
     #[cfg(unix)]
     {
-        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(s) => s,
-            Err(_) => {
-                let _ = interrupt.await;
-                return;
+        use tokio::signal::unix::{signal, SignalKind};
+        let handlers = [signal(SignalKind::terminate()), signal(SignalKind::interrupt())];
+        let mut signals: Vec<_> = handlers
+            .into_iter()
+            .filter_map(|h| h.map_err(|e| tracing::warn!("cannot listen for a shutdown signal: {e}")).ok())
+            .collect();
+        async move {
+            if signals.is_empty() {
+                return std::future::pending().await;
             }
-        };
-        tokio::select! {
-            _ = interrupt => {}
-            _ = term.recv() => {}
+            let waits = signals.iter_mut().map(|s| Box::pin(s.recv()));
+            futures_util::future::select_all(waits).await;
         }
     }
     #[cfg(not(unix))]
     {
-        let _ = interrupt.await;
+        async {
+            let _ = tokio::signal::ctrl_c().await;
+        }
     }
 }
