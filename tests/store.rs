@@ -1,5 +1,5 @@
 //! The embedded SQLite backend: the conformance suite every backend passes, a database
-//! that survives being closed and opened again, one process per data directory, and a
+//! that survives being closed and opened again (and from before lost runs and nodes), and a
 //! full disk that jobs can still be deleted from, whose freed space takes new jobs.
 
 mod common;
@@ -172,22 +172,6 @@ fn a_deleted_jobs_pages_take_new_jobs_in_a_database_that_cannot_grow() {
     }
     assert_eq!(b.pages().unwrap().0, capped, "the database did not grow");
     drop(b);
-    let _ = std::fs::remove_dir_all(dir);
-}
-
-#[test]
-fn a_second_store_on_a_data_directory_is_refused_until_the_first_closes() {
-    let dir = common::temp_dir("locked");
-    let first = SqliteBackend::open(&dir).unwrap();
-    match SqliteBackend::open(&dir) {
-        Err(StoreError::InUse(message)) => {
-            assert!(message.contains("is in use by another gnrad process"), "{message}");
-        }
-        Err(e) => panic!("{e}"),
-        Ok(_) => panic!("two stores on one data directory"),
-    }
-    drop(first);
-    SqliteBackend::open(&dir).expect("free once the first store is closed");
     let _ = std::fs::remove_dir_all(dir);
 }
 

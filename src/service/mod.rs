@@ -258,30 +258,24 @@ pub fn default_node_id(port: u16) -> String {
     format!("{host}:{port}")
 }
 
-/// Completes on SIGINT or SIGTERM. The handlers are installed when this is called, not
-/// when the future is first polled, so a signal that arrives just after start still
-/// shuts down gracefully instead of killing the process.
+/// Completes on SIGINT or SIGTERM. The handlers are in place once this returns (call it
+/// in the runtime), not once it is first awaited: a signal that comes as the node starts
+/// serving stops it cleanly, rather than killing it with its jobs left running.
 pub fn shutdown_signal() -> impl Future<Output = ()> + Send + 'static {
     #[cfg(unix)]
-    {
+    let signals = {
         use tokio::signal::unix::{signal, SignalKind};
-        let handlers = [signal(SignalKind::terminate()), signal(SignalKind::interrupt())];
-        let mut signals: Vec<_> = handlers
-            .into_iter()
-            .filter_map(|h| h.map_err(|e| tracing::warn!("cannot listen for a shutdown signal: {e}")).ok())
-            .collect();
-        async move {
-            if signals.is_empty() {
-                return std::future::pending().await;
+        signal(SignalKind::terminate()).and_then(|term| Ok((term, signal(SignalKind::interrupt())?)))
+    };
+    async move {
+        #[cfg(unix)]
+        if let Ok((mut term, mut interrupt)) = signals {
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = interrupt.recv() => {}
             }
-            let waits = signals.iter_mut().map(|s| Box::pin(s.recv()));
-            futures_util::future::select_all(waits).await;
+            return;
         }
-    }
-    #[cfg(not(unix))]
-    {
-        async {
-            let _ = tokio::signal::ctrl_c().await;
-        }
+        let _ = tokio::signal::ctrl_c().await;
     }
 }
