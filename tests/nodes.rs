@@ -4,8 +4,10 @@
 
 mod common;
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::ThreadId;
 use std::time::{Duration, Instant};
 
 use common::node::refused_start;
@@ -42,16 +44,30 @@ fn submit_twopatch(jobs: &Jobs) -> JobId {
 }
 
 /// The embedded store (in memory), whose writes all fail as a full disk's do while
-/// `full` is set.
+/// `full` is set; it notes when each thread's claims came while full.
 struct FullDisk {
     inner: SqliteBackend,
     full: AtomicBool,
-    claims: AtomicU64,
+    failed_claims: Mutex<Vec<(ThreadId, Instant)>>,
 }
 
 impl FullDisk {
     fn new() -> FullDisk {
-        FullDisk { inner: SqliteBackend::in_memory().unwrap(), full: AtomicBool::new(false), claims: AtomicU64::new(0) }
+        FullDisk {
+            inner: SqliteBackend::in_memory().unwrap(),
+            full: AtomicBool::new(false),
+            failed_claims: Mutex::default(),
+        }
+    }
+
+    /// The gaps between one worker's claims while the disk was full, in seconds.
+    fn claim_gaps(&self) -> Vec<Vec<f64>> {
+        let claims = self.failed_claims.lock().unwrap();
+        let mut by_thread: HashMap<ThreadId, Vec<Instant>> = HashMap::new();
+        for (thread, at) in claims.iter() {
+            by_thread.entry(*thread).or_default().push(*at);
+        }
+        by_thread.values().map(|times| times.windows(2).map(|w| (w[1] - w[0]).as_secs_f64()).collect()).collect()
     }
 
     fn writable(&self) -> Result<(), StoreError> {
@@ -68,7 +84,9 @@ impl Backend for FullDisk {
         self.inner.enqueue(job, queue_limit)
     }
     fn claim(&self, node: &str, lease: Duration) -> Result<Option<Claimed>, StoreError> {
-        self.claims.fetch_add(1, Ordering::SeqCst);
+        if self.full.load(Ordering::SeqCst) {
+            self.failed_claims.lock().unwrap().push((std::thread::current().id(), Instant::now()));
+        }
         self.writable()?;
         self.inner.claim(node, lease)
     }
@@ -188,9 +206,14 @@ fn a_full_disk_logs_cannot_claim_jobs_once_when_it_starts_and_once_when_it_ends(
     ] {
         assert_eq!(logs.count(failing), 1, "`{failing}` once, in:\n{during}");
     }
-    let tries = store.claims.load(Ordering::SeqCst);
-    println!("claims tried by 2 workers in 4 s of a full disk, backing off: {tries} (one a second each: 8-10)");
-    assert!(tries <= 10, "{tries}");
+    // Each worker backs off: 0.5 s, 1 s, 2 s between its tries (not one a second).
+    let gaps = store.claim_gaps();
+    println!("seconds between a worker's claims on a full disk: {gaps:.2?}");
+    assert_eq!(gaps.len(), 2, "{gaps:?}");
+    for gaps in &gaps {
+        assert!(gaps.len() >= 2, "{gaps:?}");
+        assert!(gaps.windows(2).all(|w| w[1] > w[0] * 1.5), "growing gaps: {gaps:?}");
+    }
 
     store.full.store(false, Ordering::SeqCst);
     let next = submit_twopatch(&jobs);
