@@ -395,6 +395,7 @@ impl Backend for SqliteBackend {
 
     fn register_node(&self, node: &str, instance: &str, lease: Duration) -> Result<(), StoreError> {
         let registered = self.write(false, |tx| {
+            // In a locked directory, every registration found is of a process that has ended.
             if !self.locked() {
                 let held = tx
                     .query_row("SELECT instance, seen_ms FROM nodes WHERE node = ?1", [node], |r| {
