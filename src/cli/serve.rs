@@ -93,6 +93,10 @@ pub struct ServeArgs {
         value_parser = clap::value_parser!(u32).range(0..=19)
     )]
     pub solver_nice: u32,
+    /// MiB of disk the embedded store keeps back so jobs can be deleted on a full disk
+    /// (at most a sixteenth of the filesystem; 0: none).
+    #[arg(long, default_value_t = Config::default().disk_reserve >> 20, env = "GNRAD_DISK_RESERVE_MIB")]
+    pub disk_reserve_mib: u64,
 }
 
 impl ServeArgs {
@@ -134,6 +138,7 @@ impl ServeArgs {
             shutdown_timeout: Duration::from_secs(self.shutdown_timeout),
             max_event_streams: self.max_event_streams,
             solver_nice: self.solver_nice,
+            disk_reserve: self.disk_reserve_mib.saturating_mul(1 << 20),
             ..defaults
         })
     }

@@ -17,6 +17,7 @@ pub mod health;
 pub mod jobs;
 pub mod listener;
 pub mod metrics;
+pub mod outages;
 pub mod priority;
 pub mod problem;
 pub mod web;
@@ -87,6 +88,9 @@ pub struct Config {
     pub max_event_streams: usize,
     /// Nice levels the solver threads run below the HTTP runtime (0: the same priority).
     pub solver_nice: u32,
+    /// Bytes of disk the embedded store keeps back, so jobs can still be deleted when
+    /// the disk is full (at most a sixteenth of its filesystem; 0: none).
+    pub disk_reserve: u64,
 }
 
 impl Default for Config {
@@ -113,6 +117,7 @@ impl Default for Config {
             shutdown_timeout: Duration::from_secs(10),
             max_event_streams: 512,
             solver_nice: 10,
+            disk_reserve: crate::store::disk_reserve::DEFAULT_RESERVE_BYTES,
         }
     }
 }
@@ -252,7 +257,7 @@ fn open_backend(config: &Config) -> anyhow::Result<Arc<dyn Backend>> {
         }
         None => {
             tracing::info!(dir = %config.data_dir.display(), "job store: embedded SQLite");
-            Arc::new(SqliteBackend::open(&config.data_dir)?)
+            Arc::new(SqliteBackend::open_with_reserve(&config.data_dir, config.disk_reserve)?)
         }
     })
 }

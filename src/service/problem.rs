@@ -137,7 +137,8 @@ impl From<StoreError> for ApiError {
             StoreError::Transition(t) => ApiError::Internal(t.to_string()),
             StoreError::StillActive(s) => ApiError::StillActive(s.as_str()),
             StoreError::Unavailable(m) => ApiError::StoreUnavailable(m),
-            StoreError::Corrupt(m) | StoreError::Refused(m) => ApiError::Internal(m),
+            StoreError::DiskFull(m) => ApiError::StoreUnavailable(format!("the disk is full ({m})")),
+            StoreError::Corrupt(m) | StoreError::Refused(m) | StoreError::InUse(m) => ApiError::Internal(m),
         }
     }
 }

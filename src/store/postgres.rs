@@ -9,8 +9,9 @@ use std::time::Duration;
 use ::postgres::{Client, NoTls, Row, Transaction};
 use uuid::Uuid;
 
+use super::nodes::{may_register, Registration};
 use super::rows::{self, JobRow, COLUMNS};
-use super::runs::{finish_status, lost_run, LostRun};
+use super::runs::{finish_status, heartbeat_lease, lost_run, release_limit, LostRun};
 use super::state::{transition, Effect, Event};
 use super::*;
 
@@ -55,6 +56,22 @@ CREATE TABLE IF NOT EXISTS gnrad_artifacts (
 /// The readiness probe's table: one row per node, rewritten by each probe.
 const PROBE_SCHEMA: &str =
     "CREATE TABLE IF NOT EXISTS gnrad_node_probe (node TEXT PRIMARY KEY, probed_at TIMESTAMPTZ NOT NULL)";
+/// What databases made before them lack: the lost-run count and the node registry
+/// ([`super::nodes`]), whose times are the database's clock. The column is looked for
+/// first, as adding it locks the jobs table, even when it is there, against other nodes.
+const UPGRADE: &str = "
+DO $$ BEGIN
+    IF NOT EXISTS (SELECT 1 FROM information_schema.columns
+                   WHERE table_schema = current_schema() AND table_name = 'gnrad_jobs' AND column_name = 'lost_runs') THEN
+        ALTER TABLE gnrad_jobs ADD COLUMN lost_runs INTEGER NOT NULL DEFAULT 0;
+    END IF;
+END $$;
+CREATE TABLE IF NOT EXISTS gnrad_nodes (
+    node     TEXT PRIMARY KEY,
+    instance TEXT NOT NULL,
+    seen     TIMESTAMPTZ NOT NULL
+);
+";
 
 /// `NOW()` in Unix milliseconds, in SQL.
 const NOW_MS: &str = "(EXTRACT(EPOCH FROM clock_timestamp()) * 1000)::BIGINT";
@@ -136,6 +153,7 @@ impl PostgresBackend {
         let backend = PostgresBackend { config, client: Mutex::new(None) };
         backend.with(|c| Ok(c.batch_execute(SCHEMA)?))?;
         backend.with(|c| Ok(c.batch_execute(PROBE_SCHEMA)?))?;
+        backend.with(|c| Ok(c.batch_execute(UPGRADE)?))?;
         Ok(backend)
     }
 
@@ -232,18 +250,28 @@ impl Backend for PostgresBackend {
     }
 
     fn heartbeat(&self, id: JobId, run: Run, lease: Duration) -> Result<Lease, StoreError> {
-        self.with(|c| {
-            let held = c.execute(
-                "UPDATE gnrad_jobs SET lease_expires = clock_timestamp() + make_interval(secs => $3)
-                 WHERE id = $1 AND node = $2 AND attempts = $4 AND status = 'running'",
-                &[&id, &run.node, &lease_interval(lease), &(run.attempt as i32)],
-            )? == 1;
-            let cancel = c.query_opt("SELECT cancel_requested FROM gnrad_jobs WHERE id = $1", &[&id])?;
-            let cancel_requested = match cancel {
-                Some(row) => row.try_get(0)?,
-                None => true,
+        self.tx(|tx| {
+            let row = tx.query_opt(
+                "SELECT status, node, attempts, cancel_requested FROM gnrad_jobs WHERE id = $1 FOR UPDATE",
+                &[&id],
+            )?;
+            let found = match row {
+                Some(row) => {
+                    let status: String = row.try_get(0)?;
+                    let status =
+                        Status::parse(&status).ok_or_else(|| StoreError::Corrupt(format!("status {status}")))?;
+                    let (node, attempts): (Option<String>, i32) = (row.try_get(1)?, row.try_get(2)?);
+                    heartbeat_lease(run, Some(status), node.as_deref(), attempts.into(), row.try_get(3)?)
+                }
+                None => heartbeat_lease(run, None, None, 0, false),
             };
-            Ok(Lease { held, cancel_requested })
+            if found.held() {
+                tx.execute(
+                    "UPDATE gnrad_jobs SET lease_expires = clock_timestamp() + make_interval(secs => $2) WHERE id = $1",
+                    &[&id, &lease_interval(lease)],
+                )?;
+            }
+            Ok(found)
         })
     }
 
@@ -364,16 +392,61 @@ impl Backend for PostgresBackend {
                 &[],
             )?;
             let ids: Vec<Uuid> = rows.iter().map(|r| r.try_get(0)).collect::<Result<_, _>>()?;
-            requeue_pg(tx, &ids, max_attempts)
+            requeue_pg(tx, &ids, Some(max_attempts))
         })
     }
 
-    fn release_node(&self, node: &str) -> Result<Vec<JobId>, StoreError> {
+    fn release_node(&self, node: &str, release: Release) -> Result<Vec<JobId>, StoreError> {
         self.tx(|tx| {
             let rows =
                 tx.query("SELECT id FROM gnrad_jobs WHERE status = 'running' AND node = $1 FOR UPDATE", &[&node])?;
             let ids: Vec<Uuid> = rows.iter().map(|r| r.try_get(0)).collect::<Result<_, _>>()?;
-            requeue_pg(tx, &ids, u32::MAX)
+            requeue_pg(tx, &ids, release_limit(release))
+        })
+    }
+
+    fn register_node(&self, node: &str, instance: &str, lease: Duration) -> Result<(), StoreError> {
+        self.tx(|tx| {
+            // A row to lock, so nodes starting at once under one id take turns.
+            tx.execute(
+                "INSERT INTO gnrad_nodes (node, instance, seen) VALUES ($1, '', to_timestamp(0))
+                 ON CONFLICT (node) DO NOTHING",
+                &[&node],
+            )?;
+            let row = tx.query_one(
+                "SELECT instance, GREATEST(EXTRACT(EPOCH FROM clock_timestamp() - seen), 0)::DOUBLE PRECISION
+                 FROM gnrad_nodes WHERE node = $1 FOR UPDATE",
+                &[&node],
+            )?;
+            let (holder, seen_ago_s): (String, f64) = (row.try_get(0)?, row.try_get(1)?);
+            let held = (!holder.is_empty()).then(|| Registration {
+                instance: holder,
+                seen_ago: Duration::try_from_secs_f64(seen_ago_s).unwrap_or(Duration::MAX),
+            });
+            may_register(node, instance, held.as_ref(), lease)?;
+            tx.execute(
+                "UPDATE gnrad_nodes SET instance = $2, seen = clock_timestamp() WHERE node = $1",
+                &[&node, &instance],
+            )?;
+            Ok(())
+        })
+    }
+
+    fn touch_node(&self, node: &str, instance: &str) -> Result<bool, StoreError> {
+        self.with(|c| {
+            let inserted = c.execute(
+                "INSERT INTO gnrad_nodes (node, instance, seen) VALUES ($1, $2, clock_timestamp())
+                 ON CONFLICT (node) DO UPDATE SET seen = EXCLUDED.seen WHERE gnrad_nodes.instance = EXCLUDED.instance",
+                &[&node, &instance],
+            )?;
+            Ok(inserted == 1)
+        })
+    }
+
+    fn unregister_node(&self, node: &str, instance: &str) -> Result<(), StoreError> {
+        self.with(|c| {
+            c.execute("DELETE FROM gnrad_nodes WHERE node = $1 AND instance = $2", &[&node, &instance])?;
+            Ok(())
         })
     }
 
@@ -492,13 +565,14 @@ fn unready(e: &::postgres::Error) -> Unready {
     Unready::new(reason, format!("{}: {}", db.severity(), db.message()))
 }
 
-/// Requeues (or, past `max_attempts`, fails; or, if cancel was asked, cancels) running
-/// jobs, whose rows the caller has locked.
-fn requeue_pg(tx: &mut Transaction, ids: &[Uuid], max_attempts: u32) -> Result<Vec<JobId>, StoreError> {
+/// Ends the runs of running jobs that were lost or given back, whose rows the caller has
+/// locked: each is canceled if a cancel was asked, failed once its lost runs reach
+/// `limit`, else requeued ([`lost_run`]).
+fn requeue_pg(tx: &mut Transaction, ids: &[Uuid], limit: Option<u32>) -> Result<Vec<JobId>, StoreError> {
     for id in ids {
-        let row = tx.query_one("SELECT attempts, cancel_requested FROM gnrad_jobs WHERE id = $1", &[id])?;
-        let (attempts, cancel): (i32, bool) = (row.try_get(0)?, row.try_get(1)?);
-        let (to, end) = lost_run(Status::Running, attempts.into(), cancel, max_attempts)?;
+        let row = tx.query_one("SELECT lost_runs, cancel_requested FROM gnrad_jobs WHERE id = $1", &[id])?;
+        let (lost_runs, cancel): (i32, bool) = (row.try_get(0)?, row.try_get(1)?);
+        let (to, end) = lost_run(Status::Running, lost_runs.into(), cancel, limit)?;
         match end {
             LostRun::Canceled => {
                 tx.execute(
@@ -513,17 +587,19 @@ fn requeue_pg(tx: &mut Transaction, ids: &[Uuid], max_attempts: u32) -> Result<V
                 tx.execute(
                     &format!(
                         "UPDATE gnrad_jobs SET status = $2, finished_ms = {NOW_MS}, lease_expires = NULL,
-                             error_code = $3, error_message = $4, version = version + 1 WHERE id = $1"
+                             error_code = $3, error_message = $4, lost_runs = lost_runs + 1, version = version + 1
+                         WHERE id = $1"
                     ),
                     &[id, &to.as_str(), &error.code, &error.message],
                 )?;
             }
-            LostRun::Requeued => {
+            LostRun::Requeued { lost } => {
                 tx.execute("DELETE FROM gnrad_artifacts WHERE job_id = $1 AND name LIKE 'frames/%'", &[id])?;
                 tx.execute(
                     "UPDATE gnrad_jobs SET status = $2, lease_expires = NULL, started_ms = NULL, shots = 0, unshot = 1,
-                         fraction = 0, eta_s = NULL, frames = '', version = version + 1 WHERE id = $1",
-                    &[id, &to.as_str()],
+                         fraction = 0, eta_s = NULL, frames = '', lost_runs = lost_runs + $3, version = version + 1
+                     WHERE id = $1",
+                    &[id, &to.as_str(), &i32::from(lost)],
                 )?;
             }
         }
