@@ -32,7 +32,8 @@ pub enum Command {
     /// Solve a scene and render its camera's image (and intermediate frames).
     Render(render::RenderArgs),
     /// Serve the HTTP render service: submit scripts as jobs, poll them, fetch images.
-    Serve(serve::ServeArgs),
+    // Boxed: its many flags would make every command as large as it.
+    Serve(Box<serve::ServeArgs>),
 }
 
 /// Scene limits, shared by every command that reads a script.
