@@ -38,6 +38,32 @@ impl Default for Readiness {
     }
 }
 
+/// Logs readiness when it changes (a node stays unready for as long as its disk is full:
+/// one line when that starts, with the reason, and one when it ends).
+fn log_change(before: Option<Result<(), Unready>>, now: &Result<(), Unready>) {
+    match change(before.as_ref(), now) {
+        Some(Change::NotReady(e)) => tracing::warn!(code = e.reason.code(), "not ready: {e}"),
+        Some(Change::Ready { was }) => tracing::info!(was, "ready again"),
+        None => {}
+    }
+}
+
+#[derive(Debug, PartialEq)]
+enum Change<'a> {
+    NotReady(&'a Unready),
+    Ready { was: &'static str },
+}
+
+/// What a probe's answer changes: unready for a new reason, or ready after being unready.
+fn change<'a>(before: Option<&Result<(), Unready>>, now: &'a Result<(), Unready>) -> Option<Change<'a>> {
+    let was = before.and_then(|r| r.as_ref().err()).map(|e| e.reason.code());
+    match now {
+        Err(e) if was != Some(e.reason.code()) => Some(Change::NotReady(e)),
+        Ok(()) => was.map(|was| Change::Ready { was }),
+        Err(_) => None,
+    }
+}
+
 /// Clears the probing flag however the probe ends.
 struct ProbeRunning<'a>(&'a AtomicBool);
 
@@ -64,10 +90,8 @@ pub async fn ready(shared: &Arc<Shared>) -> Result<(), ApiError> {
         tokio::task::spawn_blocking(move || {
             let _running = ProbeRunning(&shared.readiness.probing);
             let result = shared.jobs.probe();
-            if let Err(e) = &result {
-                tracing::warn!(code = e.reason.code(), "not ready: {e}");
-            }
-            shared.readiness.latest.send_replace(Some(Probed { at: Instant::now(), result }));
+            let before = shared.readiness.latest.send_replace(Some(Probed { at: Instant::now(), result: result.clone() }));
+            log_change(before.map(|p| p.result), &result);
         });
     }
     let mut latest = readiness.latest.subscribe();
@@ -105,4 +129,23 @@ pub async fn metrics_text(shared: &Arc<Shared>) -> String {
         solve_seconds: jobs.solve_seconds(),
     };
     metrics::render(counts.as_ref(), &node)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_full_disk_is_logged_once_when_it_starts_and_once_when_it_ends() {
+        let full = || Err(Unready::new(UnreadyReason::DiskFull, "1 KiB free"));
+        let locked = Err(Unready::new(UnreadyReason::StoreUnavailable, "locked"));
+        let (first, again) = (full(), full());
+        assert!(matches!(change(None, &first), Some(Change::NotReady(_))));
+        assert!(matches!(change(Some(&Ok(())), &first), Some(Change::NotReady(_))));
+        assert_eq!(change(Some(&first), &again), None, "the same reason again says nothing");
+        assert!(matches!(change(Some(&first), &locked), Some(Change::NotReady(_))), "a new reason is said");
+        assert_eq!(change(Some(&first), &Ok(())), Some(Change::Ready { was: "disk_full" }));
+        assert_eq!(change(Some(&Ok(())), &Ok(())), None);
+        assert_eq!(change(None, &Ok(())), None);
+    }
 }
