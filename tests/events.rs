@@ -78,8 +78,9 @@ async fn event_streams_on_one_job_cost_one_store_read_per_change_not_one_per_str
     for shots in 1..=CHANGES {
         let progress = JobProgress { shots, max_shots: 1000, unshot_fraction: 0.5, fraction: 0.1, eta_s: None };
         tokio::task::block_in_place(|| jobs.progress(id, claim.attempt, progress, false));
-        for events in &mut streams {
-            let event = next(events).await;
+        // All at once, as the server's connections read them (each may wait its place in
+        // the spread).
+        for event in futures_util::future::join_all(streams.iter_mut().map(next)).await {
             assert_eq!((event.name, json(&event)["shots"].as_u64()), ("progress", Some(shots)));
         }
     }

@@ -10,9 +10,9 @@ use std::time::Duration;
 use axum::extract::{Path, State};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use futures_util::stream::{self, Stream, StreamExt};
-use tokio::sync::{watch, OwnedSemaphorePermit};
+use tokio::sync::watch;
 
-use super::feeds::{to_json, Feeds, JobView, Snapshot};
+use super::feeds::{to_json, Feeds, JobView, Place, Snapshot};
 use super::problem::ApiError;
 use super::wire::FrameJson;
 use super::Shared;
@@ -41,7 +41,7 @@ pub async fn stream(
 pub async fn follow(feeds: &Feeds, id: JobId) -> Result<impl Stream<Item = JobEvent>, ApiError> {
     let place = feeds.admit()?;
     let view = feeds.follow(id).await?;
-    let cursor = Cursor { view, shutdown: feeds.shutdown(), sent: None, done: false, _place: place };
+    let cursor = Cursor { view, shutdown: feeds.shutdown(), sent: None, done: false, place };
     Ok(stream::unfold(cursor, |mut c| async move {
         let batch = c.next_batch().await?;
         Some((stream::iter(batch), c))
@@ -55,7 +55,7 @@ struct Cursor {
     /// What this client has been sent: `None` before the first event.
     sent: Option<Sent>,
     done: bool,
-    _place: OwnedSemaphorePermit,
+    place: Place,
 }
 
 struct Sent {
@@ -82,6 +82,13 @@ impl Cursor {
                         }
                     }
                     _ = self.shutdown.changed() => return None,
+                }
+                let delay = self.place.delay();
+                if !delay.is_zero() {
+                    tokio::select! {
+                        _ = tokio::time::sleep(delay) => {}
+                        _ = self.shutdown.changed() => return None,
+                    }
                 }
             }
             let job = match &*self.view.borrow_and_update() {

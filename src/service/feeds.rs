@@ -6,7 +6,9 @@
 //! with what it has sent. A view goes when its last stream does.
 //!
 //! Also the bound on open streams (`max_event_streams`): a stream holds a place from
-//! the moment it is admitted until its client goes away or it ends.
+//! the moment it is admitted until its client goes away or it ends. A place also spreads
+//! its stream's sends: with many streams open, a change reaches them over up to
+//! [`SPREAD`] rather than all at once, so a poll is not queued behind a thousand writes.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -77,18 +79,23 @@ pub struct Feeds {
     max_streams: usize,
     /// Store reads the views have made.
     reads: Arc<AtomicU64>,
+    /// Streams admitted so far: each one's number places it in the spread.
+    admitted: AtomicU64,
 }
 
 impl Feeds {
     pub fn new(jobs: Arc<Jobs>, shutdown: watch::Receiver<bool>, max_streams: usize) -> Feeds {
         let places = Arc::new(Semaphore::new(max_streams.min(Semaphore::MAX_PERMITS)));
-        Feeds { jobs, shutdown, views: Views::default(), places, max_streams, reads: Arc::default() }
+        let admitted = AtomicU64::new(0);
+        Feeds { jobs, shutdown, views: Views::default(), places, max_streams, reads: Arc::default(), admitted }
     }
 
     /// A place for one more event stream, held until it is dropped; `TooManyStreams`
     /// when `max_event_streams` are open.
-    pub fn admit(&self) -> Result<OwnedSemaphorePermit, ApiError> {
-        self.places.clone().try_acquire_owned().map_err(|_| ApiError::TooManyStreams(self.max_streams))
+    pub fn admit(&self) -> Result<Place, ApiError> {
+        let permit = self.places.clone().try_acquire_owned().map_err(|_| ApiError::TooManyStreams(self.max_streams))?;
+        let number = self.admitted.fetch_add(1, Ordering::Relaxed);
+        Ok(Place { _permit: permit, number, places: self.places.clone(), max: self.max_streams })
     }
 
     /// Event streams open now.
@@ -145,6 +152,28 @@ impl Feeds {
             Snapshot::Unreadable(why) => Err(ApiError::StoreUnavailable(why)),
             Snapshot::Pending => Err(ApiError::Internal("an event feed had no first read".into())),
         }
+    }
+}
+
+/// The most a stream's events wait so that a change does not wake every stream at once.
+pub const SPREAD: Duration = Duration::from_millis(50);
+
+/// An open stream's place: held until the stream ends, and where it sits in the spread.
+pub struct Place {
+    _permit: OwnedSemaphorePermit,
+    number: u64,
+    places: Arc<Semaphore>,
+    max: usize,
+}
+
+impl Place {
+    /// How long this stream waits before it sends a change: with many streams open, their
+    /// sends are spread over up to [`SPREAD`] (a millisecond apart), rather than all
+    /// queued at once ahead of every request the server is answering.
+    pub fn delay(&self) -> Duration {
+        let open = self.max.min(Semaphore::MAX_PERMITS) - self.places.available_permits();
+        let slots = (open as u64).clamp(1, SPREAD.as_millis() as u64);
+        Duration::from_millis(self.number % slots)
     }
 }
 
@@ -242,4 +271,31 @@ enum Wake {
     Read,
     Deleted,
     Stop,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn places(open: usize, max: usize) -> (Arc<Semaphore>, Vec<OwnedSemaphorePermit>) {
+        let places = Arc::new(Semaphore::new(max));
+        let held = (0..open).map(|_| places.clone().try_acquire_owned().unwrap()).collect();
+        (places, held)
+    }
+
+    fn delay(number: u64, places: &Arc<Semaphore>, max: usize) -> Duration {
+        let place = Place { _permit: places.clone().try_acquire_owned().unwrap(), number, places: places.clone(), max };
+        place.delay()
+    }
+
+    #[test]
+    fn a_lone_stream_sends_at_once_and_many_are_spread_over_at_most_the_spread() {
+        let (alone, _none) = places(0, 512);
+        assert!((0..100).all(|n| delay(n, &alone, 512).is_zero()));
+        let (crowd, _held) = places(999, 2000);
+        let delays: Vec<Duration> = (0..1000).map(|n| delay(n, &crowd, 2000)).collect();
+        assert!(delays.iter().all(|d| *d < SPREAD));
+        let distinct: std::collections::BTreeSet<_> = delays.iter().collect();
+        assert_eq!(distinct.len(), SPREAD.as_millis() as usize, "every millisecond of the spread is used");
+    }
 }

@@ -90,7 +90,8 @@ pub async fn ready(shared: &Arc<Shared>) -> Result<(), ApiError> {
         tokio::task::spawn_blocking(move || {
             let _running = ProbeRunning(&shared.readiness.probing);
             let result = shared.jobs.probe();
-            let before = shared.readiness.latest.send_replace(Some(Probed { at: Instant::now(), result: result.clone() }));
+            let before =
+                shared.readiness.latest.send_replace(Some(Probed { at: Instant::now(), result: result.clone() }));
             log_change(before.map(|p| p.result), &result);
         });
     }
