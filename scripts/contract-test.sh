@@ -14,7 +14,8 @@ log=$(mktemp)
 data=$(mktemp -d)
 ./target/release/gnrad serve --addr "127.0.0.1:$port" --token "$token" --max-patches 5000 --data "$data" >"$log" 2>&1 &
 server=$!
-trap 'kill $server 2>/dev/null || true; rm -rf "$log" "$data"' EXIT
+# The server is stopped, and waited for, before its data directory is removed.
+trap 'kill $server 2>/dev/null || true; wait $server 2>/dev/null || true; rm -rf "$log" "$data"' EXIT
 ready=
 for _ in $(seq 1 300); do
     curl -fsS "http://127.0.0.1:$port/healthz" >/dev/null 2>&1 && { ready=1; break; }

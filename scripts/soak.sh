@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Soak: load and fault checks against a real `gnrad serve`, each printing one line,
 # `HELD name: figures`, `FAILED name: what happened` or `SKIPPED name: why`, then a
-# summary; the exit status is 1 when any check failed. About three to four minutes.
+# summary; the exit status is 1 when any check failed. About one minute on a quiet 2-core machine.
 #
 #   bash scripts/soak.sh                      # every check, on the release build
 #   bash scripts/soak.sh kill-9 full-disk     # some checks, by name

@@ -75,3 +75,13 @@ fn solve_exports_the_patch_json() {
     assert!((centre[0] - 0.5 * f).abs() < 1e-9, "{} vs {}", centre[0], 0.5 * f);
     assert!(doc.stats.shots >= 1 && doc.stats.unshot_fraction <= 0.001 && doc.stats.seconds >= 0.0);
 }
+
+#[test]
+fn serve_refuses_a_timeout_that_would_overflow_its_deadlines() {
+    for flag in ["--header-timeout", "--body-timeout", "--idle-timeout", "--shutdown-timeout"] {
+        let out = gnrad(&["serve", "--addr", "127.0.0.1:0", flag, "18446744073709551615"]);
+        assert_eq!(out.status.code(), Some(2), "{flag}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("is not in"), "{flag}: {err}");
+    }
+}

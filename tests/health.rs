@@ -404,8 +404,13 @@ async fn the_finished_jobs_counter_does_not_decrease_after_a_delete() {
         assert_eq!(server.post(&format!("/v1/jobs/{id}/cancel")).send().await.unwrap().status(), 200);
         wait_for(&server, id, Duration::from_secs(60), status_is("canceled")).await;
     }
+    // Cancelling again (it is idempotent) ends nothing, and counts nothing.
+    for id in [&queued, &running, &queued] {
+        assert_eq!(server.post(&format!("/v1/jobs/{id}/cancel")).send().await.unwrap().status(), 200);
+    }
     finished_reaches(&server, "succeeded", 1).await;
     let metrics = finished_reaches(&server, "canceled", 2).await;
+    assert_eq!(finished_total(&metrics, "canceled"), Some(2), "{metrics}");
     assert!(metrics.contains("gnrad_jobs{status=\"succeeded\"} 1\n"), "{metrics}");
 
     for id in [&done, &queued, &running] {

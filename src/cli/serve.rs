@@ -9,6 +9,9 @@ use anyhow::Context as _;
 use crate::scene::Limits;
 use crate::service::{self, Config};
 
+/// The longest timeout a flag takes: a day (beyond, deadlines would overflow the clock).
+const MAX_TIMEOUT: u64 = 86_400;
+
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
     /// Address to listen on.
@@ -61,25 +64,27 @@ pub struct ServeArgs {
     /// Runs a job gets (each lost node costs one) before it is failed.
     #[arg(long, default_value_t = 3, env = "GNRAD_MAX_ATTEMPTS")]
     pub max_attempts: u32,
-    /// Open connections at once; beyond, the longest-idle one is closed (503 if all are busy).
+    /// Open connections at once; beyond, the one longest without a request in flight is
+    /// closed (503 if all are busy).
     #[arg(long, default_value_t = Config::default().max_connections as u64, env = "GNRAD_MAX_CONNECTIONS",
           value_parser = clap::value_parser!(u64).range(1..))]
     pub max_connections: u64,
-    /// Seconds for a request's headers to arrive (from its first byte).
+    /// Seconds for a request's headers to arrive (from the connection's opening for its
+    /// first request, else from the request's first byte).
     #[arg(long, value_name = "SECONDS", default_value_t = Config::default().header_timeout.as_secs(),
-          env = "GNRAD_HEADER_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..))]
+          env = "GNRAD_HEADER_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..=MAX_TIMEOUT))]
     pub header_timeout: u64,
     /// Seconds for a request's body to arrive (from its headers).
     #[arg(long, value_name = "SECONDS", default_value_t = Config::default().body_timeout.as_secs(),
-          env = "GNRAD_BODY_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..))]
+          env = "GNRAD_BODY_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..=MAX_TIMEOUT))]
     pub body_timeout: u64,
     /// Seconds an idle keep-alive connection (or one that stops reading) is kept.
     #[arg(long, value_name = "SECONDS", default_value_t = Config::default().idle_timeout.as_secs(),
-          env = "GNRAD_IDLE_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..))]
+          env = "GNRAD_IDLE_TIMEOUT", value_parser = clap::value_parser!(u64).range(1..=MAX_TIMEOUT))]
     pub idle_timeout: u64,
     /// Seconds shutdown waits for requests and solves before closing connections and returning.
     #[arg(long, value_name = "SECONDS", default_value_t = Config::default().shutdown_timeout.as_secs(),
-          env = "GNRAD_SHUTDOWN_TIMEOUT")]
+          env = "GNRAD_SHUTDOWN_TIMEOUT", value_parser = clap::value_parser!(u64).range(0..=MAX_TIMEOUT))]
     pub shutdown_timeout: u64,
     /// Event streams (GET /v1/jobs/{id}/events) open at once; more get 503.
     #[arg(long, default_value_t = Config::default().max_event_streams, env = "GNRAD_MAX_EVENT_STREAMS")]

@@ -183,10 +183,14 @@ async fn submit(State(shared): State<Arc<Shared>>, headers: HeaderMap, body: Bod
     let limits = shared.config.limits.clone();
     // Parsing a large script takes a while: not on the async threads. A client that goes
     // away drops this future, and with it the guard, which stops the parse.
+    // At most one parse a core runs at once (the others wait here), so what parses hold
+    // is bounded in all, not only for each script.
     let jobs = shared.jobs.clone();
+    let slot = shared.parses.clone().acquire_owned().await.map_err(|_| ApiError::ShuttingDown)?;
     let parse = CancelOnDrop::default();
     let cancel = parse.flag();
     let record = tokio::task::spawn_blocking(move || -> Result<JobRecord, ApiError> {
+        let _slot = slot;
         let (scene, script) = parse_script(&bytes, &limits, &cancel)?;
         Ok(jobs.submit(&scene, script)?)
     })

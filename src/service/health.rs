@@ -30,11 +30,14 @@ struct Probed {
 pub struct Readiness {
     latest: watch::Sender<Option<Probed>>,
     probing: AtomicBool,
+    /// A `/metrics` count of the store is under way: scrapes meanwhile do not queue
+    /// another behind a stalled store.
+    counting: Arc<AtomicBool>,
 }
 
 impl Default for Readiness {
     fn default() -> Readiness {
-        Readiness { latest: watch::channel(None).0, probing: AtomicBool::new(false) }
+        Readiness { latest: watch::channel(None).0, probing: AtomicBool::new(false), counting: Arc::default() }
     }
 }
 
@@ -64,7 +67,7 @@ fn change<'a>(before: Option<&Result<(), Unready>>, now: &'a Result<(), Unready>
     }
 }
 
-/// Clears the probing flag however the probe ends.
+/// Clears a store call's in-flight flag however the call ends.
 struct ProbeRunning<'a>(&'a AtomicBool);
 
 impl Drop for ProbeRunning<'_> {
@@ -110,17 +113,25 @@ pub async fn ready(shared: &Arc<Shared>) -> Result<(), ApiError> {
 }
 
 /// The Prometheus text: this node's figures always, the store's when it answers within
-/// [`STORE_WAIT`].
+/// [`STORE_WAIT`] (and no earlier count is still waiting for it).
 pub async fn metrics_text(shared: &Arc<Shared>) -> String {
-    let jobs = shared.jobs.clone();
-    let counts = tokio::time::timeout(STORE_WAIT, tokio::task::spawn_blocking(move || jobs.counts())).await;
-    let counts = match counts {
-        Ok(Ok(Ok(counts))) => Some(counts),
-        Ok(Ok(Err(e))) => {
-            tracing::debug!("metrics without the store: {e}");
-            None
+    let counting = shared.readiness.counting.clone();
+    let counts = if counting.swap(true, Ordering::SeqCst) {
+        None
+    } else {
+        let jobs = shared.jobs.clone();
+        let count = tokio::task::spawn_blocking(move || {
+            let _running = ProbeRunning(&counting);
+            jobs.counts()
+        });
+        match tokio::time::timeout(STORE_WAIT, count).await {
+            Ok(Ok(Ok(counts))) => Some(counts),
+            Ok(Ok(Err(e))) => {
+                tracing::debug!("metrics without the store: {e}");
+                None
+            }
+            Ok(Err(_)) | Err(_) => None,
         }
-        Ok(Err(_)) | Err(_) => None,
     };
     let jobs = &shared.jobs;
     let node = NodeFigures {

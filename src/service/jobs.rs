@@ -319,9 +319,12 @@ impl Jobs {
     }
 
     pub fn cancel(&self, id: JobId) -> Result<JobRecord, StoreError> {
+        // Counted only when this cancel ends a queued job: a cancel is idempotent, and a
+        // running job is counted when its run stops.
+        let was_queued = self.backend.get(id)?.is_some_and(|r| r.status == Status::Queued);
         let record = self.backend.cancel(id)?;
-        if record.status == Status::Canceled {
-            self.finished.add(Status::Canceled); // it was queued: this cancel ended it
+        if was_queued && record.status == Status::Canceled {
+            self.finished.add(Status::Canceled);
         }
         if let Some(run) = self.local().running.get(&id) {
             run.cancel.cancel(); // running here: stop at the next shot, now

@@ -133,6 +133,8 @@ pub struct Shared {
     pub openapi_json: String,
     /// The readiness probe's latest answer, for `/readyz`.
     pub readiness: health::Readiness,
+    /// Scripts parsed at once: [`parse_slots`].
+    pub parses: Arc<tokio::sync::Semaphore>,
 }
 
 /// Serves on `listener` until `shutdown` completes, then stops everything and returns
@@ -167,6 +169,7 @@ pub async fn serve(
         shutdown: shutdown_tx,
         openapi_json: openapi.to_string(),
         readiness: health::Readiness::default(),
+        parses: Arc::new(tokio::sync::Semaphore::new(parse_slots())),
     });
 
     let mut app = api::router(shared.clone()).layer(
@@ -260,6 +263,12 @@ fn open_backend(config: &Config) -> anyhow::Result<Arc<dyn Backend>> {
             Arc::new(SqliteBackend::open_with_reserve(&config.data_dir, config.disk_reserve)?)
         }
     })
+}
+
+/// Scripts parsed at once, one a core: each parse is bounded by the script limits, and
+/// this bounds them all together (more would only share the same cores).
+pub fn parse_slots() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get())
 }
 
 /// `HOST:PORT`: stable across restarts of one node, distinct between nodes on a host.

@@ -103,7 +103,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_outage_of_176_failures_in_90_seconds_takes_four_lines() {
+    fn an_outage_of_two_failures_a_second_for_90_seconds_takes_four_lines() {
         let outages = Outages::default();
         let start = Instant::now();
         let mut notes = Vec::new();

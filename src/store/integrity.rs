@@ -4,7 +4,7 @@
 //!
 //! The check reads every page: about 0.6 s for a store of 1,000 small jobs (150 MB) and
 //! 6 s for 1,000 jobs with twenty 150 KB frames each (4 GB), with the file in the page
-//! cache. `quick_check`, which skips comparing indexes with their tables, took as long:
+//! cache. `quick_check`, which skips comparing indexes with their tables, takes as long:
 //! the time is in reading the pages.
 
 use std::time::{Duration, Instant};
