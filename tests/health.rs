@@ -9,10 +9,9 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader, Write as _};
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use common::*;
@@ -227,44 +226,6 @@ async fn readyz_names_a_read_only_postgres_database_and_recovers() {
     server.stop().await;
 }
 
-/// Runs `gnrad serve --data DIR` and returns its exit status and stderr, or panics if it
-/// starts serving instead (after which it would never exit by itself).
-fn serve_refuses(data: &Path) -> (std::process::ExitStatus, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gnrad"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1", "--data"])
-        .arg(data)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("gnrad starts");
-    let stderr = child.stderr.take().expect("stderr is piped");
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    let mut lines = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(line) if line.contains("gnrad serving") => {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!("gnrad started on {}:\n{}\n{line}", data.display(), lines.join("\n"));
-            }
-            Ok(line) => lines.push(line),
-            Err(mpsc::RecvTimeoutError::Disconnected) => break,
-            Err(mpsc::RecvTimeoutError::Timeout) => {}
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            panic!("gnrad neither served nor exited:\n{}", lines.join("\n"));
-        }
-    }
-    (child.wait().expect("gnrad exits"), lines.join("\n"))
-}
-
 /// A data directory with a store that has held jobs, left as `stop` leaves it.
 async fn used_data_dir(name: &str, stop: fn(Node)) -> PathBuf {
     let data = temp_dir(name);
@@ -278,8 +239,9 @@ async fn used_data_dir(name: &str, stop: fn(Node)) -> PathBuf {
 }
 
 fn refused_with(data: &Path, words: &[&str]) -> String {
-    let (status, stderr) = serve_refuses(data);
-    assert!(!status.success(), "gnrad serve exits non-zero: {status}\n{stderr}");
+    let data = data.to_str().expect("a UTF-8 temporary path");
+    // It exits non-zero, having printed why.
+    let stderr = node::refused_start("refused", &["--workers", "1", "--data", data]);
     let error = stderr.lines().find(|l| l.starts_with("error: ")).unwrap_or_else(|| panic!("an error line:\n{stderr}"));
     for word in words {
         assert!(error.contains(word), "`{word}` in: {error}");

@@ -15,15 +15,7 @@ pub struct Node {
 impl Node {
     /// Starts `gnrad serve` on a free port with `args`, and waits until it serves.
     pub fn start(name: &str, args: &[&str]) -> Node {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_gnrad"))
-            .arg("serve")
-            .args(["--addr", "127.0.0.1:0", "--node-id", name])
-            .args(args)
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("gnrad starts");
+        let mut child = spawn_serve(name, args);
         let stderr = child.stderr.take().expect("stderr is piped");
         let (tx, rx) = mpsc::channel();
         let label = name.to_string();
@@ -70,10 +62,9 @@ impl Node {
     }
 }
 
-/// Runs `gnrad serve` as `name` with `args` where it must refuse to start, and returns
-/// what it printed; panics if it is still running after 30 s (it started serving).
-pub fn refused_start(name: &str, args: &[&str]) -> String {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gnrad"))
+/// `gnrad serve` as `name` on a free port with `args`, its stderr piped.
+fn spawn_serve(name: &str, args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_gnrad"))
         .arg("serve")
         .args(["--addr", "127.0.0.1:0", "--node-id", name])
         .args(args)
@@ -81,7 +72,13 @@ pub fn refused_start(name: &str, args: &[&str]) -> String {
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("gnrad starts");
+        .expect("gnrad starts")
+}
+
+/// Runs `gnrad serve` as `name` with `args` where it must refuse to start, and returns
+/// what it printed; panics if it is still running after 30 s (it started serving).
+pub fn refused_start(name: &str, args: &[&str]) -> String {
+    let mut child = spawn_serve(name, args);
     let mut stderr = child.stderr.take().expect("stderr is piped");
     let printed = std::thread::spawn(move || {
         let mut text = String::new();
