@@ -35,28 +35,7 @@ pub struct DiskReserve {
 /// The reserve for a data directory in `dir`: `wanted` bytes, or a sixteenth of a
 /// filesystem too small for that.
 pub fn size_for(dir: &Path, wanted: u64) -> u64 {
-    filesystem_bytes(dir).map_or(wanted, |total| (total / MOST_OF_FILESYSTEM).min(wanted))
-}
-
-#[cfg(unix)]
-fn filesystem_bytes(dir: &Path) -> Option<u64> {
-    use std::os::unix::ffi::OsStrExt;
-    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
-    let mut stats = std::mem::MaybeUninit::<libc::statvfs>::zeroed();
-    // SAFETY: `path` is NUL-terminated and `stats` is a statvfs buffer, which statvfs
-    // fills when it returns 0.
-    let stats = unsafe {
-        if libc::statvfs(path.as_ptr(), stats.as_mut_ptr()) != 0 {
-            return None;
-        }
-        stats.assume_init()
-    };
-    Some((stats.f_blocks as u64).saturating_mul(stats.f_frsize as u64))
-}
-
-#[cfg(not(unix))]
-fn filesystem_bytes(_dir: &Path) -> Option<u64> {
-    None
+    super::filesystem::space(dir).map_or(wanted, |space| (space.total / MOST_OF_FILESYSTEM).min(wanted))
 }
 
 impl DiskReserve {

@@ -13,6 +13,7 @@
 pub mod data_dir;
 pub mod dir_lock;
 pub mod disk_reserve;
+pub mod filesystem;
 pub mod integrity;
 pub mod nodes;
 pub mod postgres;

@@ -57,7 +57,7 @@ impl Unready {
 /// `DiskFull` when the filesystem holding `dir` has less than [`MIN_FREE_BYTES`] free for
 /// unprivileged writers; a filesystem that cannot say is not held against the store.
 pub fn check_free_space(dir: &Path) -> Result<(), Unready> {
-    match free_bytes(dir) {
+    match super::filesystem::space(dir).map(|space| space.available) {
         Some(free) => enough_space(free, dir),
         None => Ok(()),
     }
@@ -78,28 +78,6 @@ fn enough_space(free: u64, dir: &Path) -> Result<(), Unready> {
     ))
 }
 
-/// Bytes an unprivileged process may still write on the filesystem holding `dir`.
-#[cfg(unix)]
-fn free_bytes(dir: &Path) -> Option<u64> {
-    use std::os::unix::ffi::OsStrExt;
-    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
-    let mut stat = std::mem::MaybeUninit::<libc::statvfs>::uninit();
-    // SAFETY: `path` is a NUL-terminated string and `stat` a buffer statvfs fills in.
-    let rc = unsafe { libc::statvfs(path.as_ptr(), stat.as_mut_ptr()) };
-    if rc != 0 {
-        return None;
-    }
-    // SAFETY: statvfs returned 0, so it filled `stat`.
-    let stat = unsafe { stat.assume_init() };
-    #[allow(clippy::unnecessary_cast)] // the field types differ between platforms
-    Some((stat.f_bavail as u64).saturating_mul(stat.f_frsize as u64))
-}
-
-#[cfg(not(unix))]
-fn free_bytes(_dir: &Path) -> Option<u64> {
-    None
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -112,10 +90,5 @@ mod tests {
         assert_eq!(full.reason, UnreadyReason::DiskFull);
         assert!(full.detail.contains("/data"), "{}", full.detail);
         assert_eq!(full.reason.code(), "disk_full");
-    }
-
-    #[test]
-    fn the_temporary_directory_reports_its_free_space() {
-        assert!(free_bytes(&std::env::temp_dir()).is_some_and(|b| b > 0));
     }
 }
