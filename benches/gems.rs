@@ -26,11 +26,11 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use glam::DVec3;
-use gnrad::mesh::Mesh;
+use gnrad::mesh::{Mesh, Plan};
 use gnrad::pipeline::{displayed_radiosity, with_frame_thread, FrameObserver};
 use gnrad::render::{encode_png, encode_png_fast, Backlog, Frames, Image, Renderer};
 use gnrad::scene::{Limits, Scene};
-use gnrad::solve::{Cancel, Observer, Progress, Solution, SolveConfig, Solver};
+use gnrad::solve::{Cancel, Observer, Progress, Refinement, Solution, SolveConfig, Solver};
 
 const SCENES: &str = "benches/scenes";
 
@@ -719,6 +719,9 @@ fn bench() {
     if explicit("layouts") {
         layouts(runs, &reference);
     }
+    if explicit("written") {
+        written(runs, &reference);
+    }
     if explicit("feet") {
         feet();
     }
@@ -760,10 +763,78 @@ fn bench() {
     }
 }
 
+/// Solves `scene` adaptively (`mesh adaptive`) `runs` times; keeps the fastest.
+fn solve_adaptive(scene: &Scene, runs: usize) -> Run {
+    let config = SolveConfig::from_scene(scene);
+    let tolerance = std::env::var("GNRAD_TOLERANCE").ok().and_then(|t| t.parse().ok()).unwrap_or(0.05);
+    let refinement = Refinement { tolerance, budget: 2_000_000 };
+    let mut best: Option<(Mesh, Solution)> = None;
+    for _ in 0..runs.max(1) {
+        let (mesh, s) =
+            gnrad::solve::solve_adaptive(scene, Plan::automatic(scene), refinement, &config, &mut (), &Cancel::new());
+        if best.as_ref().is_none_or(|b| s.stats.seconds < b.1.stats.seconds) {
+            best = Some((mesh, s));
+        }
+    }
+    let (mut mesh, mut solution) = best.expect("at least one run");
+    if std::env::var_os("GNRAD_FROM_SCRATCH").is_some() {
+        // The final plan solved from the start, without refinement.
+        let plan = Plan::of(&mesh).expect("a planned mesh");
+        let (m, s) = gnrad::solve::solve_adaptive(
+            scene,
+            plan,
+            Refinement { tolerance: f64::INFINITY, budget: 0 },
+            &config,
+            &mut (),
+            &Cancel::new(),
+        );
+        (mesh, solution) = (m, s);
+    }
+    let means = scene
+        .surfaces
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (s.name.clone(), mesh.scene_surface_mean(k, &solution.radiosity).element_sum() / 3.0))
+        .collect();
+    Run { patches: mesh.patch_count(), elements: mesh.element_count(), solution, means }
+}
+
+/// The rooms as written (no `elements`) solved adaptively, beside the hand-tuned rooms
+/// of the same size in the same run.
+fn written(runs: usize, reference: &Option<HashMap<String, f64>>) {
+    println!("== Rooms as written, adaptive mesh, against hand-tuned rooms (best of {runs})");
+    let all = [("2k", "2k-e4"), ("2k", "2k-slot"), ("10k", "10k-e4"), ("30k", "30k-e12"), ("100k", "100k-e16")];
+    let only = std::env::var("GNRAD_ROOMS").unwrap_or_default();
+    let pairs = all.into_iter().filter(|(w, t)| only.is_empty() || only.split(',').any(|o| o == *w || o == *t));
+    for (written, tuned) in pairs {
+        let a = solve_adaptive(&load(&format!("gems-room-{written}.gn")), runs);
+        let b = solve(&load(&format!("gems-room-{tuned}.gn")), runs);
+        let (sa, sb) = (&a.solution.stats, &b.solution.stats);
+        println!(
+            "written/{written:5}: {:5} patches {:6} elements {:5} shots {:.3} s  {}",
+            a.patches,
+            a.elements,
+            sa.shots,
+            sa.seconds,
+            accuracy(&a, reference)
+        );
+        println!(
+            "  tuned/{tuned:7}: {:5} patches {:6} elements {:5} shots {:.3} s  {}   ratio {:.2}",
+            b.patches,
+            b.elements,
+            sb.shots,
+            sb.seconds,
+            accuracy(&b, reference),
+            sa.seconds / sb.seconds
+        );
+    }
+}
+
 /// Any scene file (`cargo bench --bench gems -- path/to/room.gn`): time, and each
 /// surface against the reference, to try a variant of a room.
 fn file(path: &str, runs: usize, reference: &Option<HashMap<String, f64>>) {
-    let run = solve(&scene_file(path), runs);
+    let scene = scene_file(path);
+    let run = if std::env::var_os("GNRAD_ADAPTIVE").is_some() { solve_adaptive(&scene, runs) } else { solve(&scene, runs) };
     let st = &run.solution.stats;
     println!(
         "file/{path}: {} patches {} elements {} shots {:.3} s  {}",

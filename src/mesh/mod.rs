@@ -19,10 +19,15 @@
 //! patch's radiosity is the mean of its elements'. Receivers are numbered
 //! `first_receiver + j * cols + i`.
 
+pub mod field;
+pub mod plan;
+
 use glam::DVec3;
 
 use crate::geom::Parallelogram;
 use crate::scene::Scene;
+
+pub use plan::{Plan, SurfacePlan};
 
 /// Receivers on a surface's edges are moved this fraction of an element into the
 /// surface, so that a receiver on a seam between two surfaces sees the other one as the
@@ -60,6 +65,31 @@ pub struct SurfaceMesh {
     pub vertex_receivers: bool,
     pub first_element: u32,
     pub first_receiver: u32,
+    /// Which part of which scene surface it is (the whole surface, but in a planned mesh).
+    pub piece: Piece,
+}
+
+/// Where a [`SurfaceMesh`] lies on its scene surface: in a planned mesh
+/// ([`Mesh::from_plan`]) a rectangle of the plan's patch grid, all at one level.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Piece {
+    /// The scene surface.
+    pub surface: u32,
+    /// Its first patch (i, j) in the plan's patch grid of that surface.
+    pub first: [u32; 2],
+    /// The refinement level of its patches (elements = base elements x 2^level).
+    pub level: u8,
+}
+
+/// A planned mesh's map from each scene surface's plan patches to the pieces holding them.
+#[derive(Clone, Debug)]
+pub struct PlanLayout {
+    /// Per scene surface: its plan's patches each way.
+    pub patches: Vec<[u32; 2]>,
+    /// Per scene surface: its plan's elements per patch at level 0.
+    pub base_elements: Vec<[u32; 2]>,
+    /// Per scene surface, per plan patch (row-major): the piece (index into `surfaces`).
+    pub piece_of_patch: Vec<Vec<u32>>,
 }
 
 impl SurfaceMesh {
@@ -229,24 +259,24 @@ pub struct Mesh {
     pub vertex_position: Vec<DVec3>,
     element_count: usize,
     receiver_count: usize,
+    /// For a planned mesh, where each scene surface's plan patches are; `None`: every
+    /// surface is one piece, the scene surface of the same index.
+    pub plan: Option<PlanLayout>,
 }
 
 impl Mesh {
-    /// Meshes a validated scene (whose patch count the limits have already bounded).
+    /// Meshes a validated scene (whose patch count the limits have already bounded) as
+    /// the user wrote it: its patches, their `elements` and its `receivers`.
     pub fn new(scene: &Scene) -> Mesh {
-        let patches = scene.patch_count() as usize;
-        let vertices: usize =
-            scene.surfaces.iter().map(|s| (s.subdivide[0] as usize + 1) * (s.subdivide[1] as usize + 1)).sum();
-        let mut mesh = Mesh {
-            surfaces: Vec::with_capacity(scene.surfaces.len()),
-            patch_center: Vec::with_capacity(patches),
-            patch_area: Vec::with_capacity(patches),
-            patch_surface: Vec::with_capacity(patches),
-            vertex_position: Vec::with_capacity(vertices),
-            element_count: 0,
-            receiver_count: 0,
-        };
-        for (index, surface) in scene.surfaces.iter().enumerate() {
+        let layout = scene.surfaces.iter().map(|s| (s.elements, s.elements.is_some() && s.vertex_receivers)).collect();
+        Mesh::with_elements(scene, layout)
+    }
+
+    /// Meshes each scene surface as its `subdivide` says, with the elements and receivers
+    /// given per surface (`None`: one element a patch, receiving at its centre).
+    pub fn with_elements(scene: &Scene, layout: Vec<(Option<[u32; 2]>, bool)>) -> Mesh {
+        let mut mesh = Mesh::empty();
+        for (index, (surface, (elements, vertex_receivers))) in scene.surfaces.iter().zip(layout).enumerate() {
             let [p0, p1, p2] = surface.corners;
             // Validation refused degenerate surfaces, so this cannot fail for a Scene.
             let Some(shape) = Parallelogram::new(p0, p1, p2) else { continue };
@@ -258,32 +288,72 @@ impl Mesh {
                 first_patch: mesh.patch_center.len() as u32,
                 first_vertex: mesh.vertex_position.len() as u32,
                 material: surface.material as u32,
-                elements: surface.elements.unwrap_or([1, 1]),
-                has_elements: surface.elements.is_some(),
-                vertex_receivers: surface.elements.is_some() && surface.vertex_receivers,
+                elements: elements.unwrap_or([1, 1]),
+                has_elements: elements.is_some(),
+                vertex_receivers: elements.is_some() && vertex_receivers,
                 first_element: mesh.element_count as u32,
                 first_receiver: mesh.receiver_count as u32,
+                piece: Piece { surface: index as u32, first: [0, 0], level: 0 },
             };
-            mesh.element_count += sm.element_count();
-            mesh.receiver_count += sm.receiver_count();
-            let area = shape.area() / (f64::from(u) * f64::from(v));
-            for j in 0..v {
-                for i in 0..u {
-                    let s = (f64::from(i) + 0.5) / f64::from(u);
-                    let t = (f64::from(j) + 0.5) / f64::from(v);
-                    mesh.patch_center.push(shape.point(s, t));
-                    mesh.patch_area.push(area);
-                    mesh.patch_surface.push(index as u32);
-                }
-            }
-            for j in 0..=v {
-                for i in 0..=u {
-                    mesh.vertex_position.push(shape.point(f64::from(i) / f64::from(u), f64::from(j) / f64::from(v)));
-                }
-            }
-            mesh.surfaces.push(sm);
+            mesh.push_surface(sm);
         }
         mesh
+    }
+
+    fn empty() -> Mesh {
+        Mesh {
+            surfaces: Vec::new(),
+            patch_center: Vec::new(),
+            patch_area: Vec::new(),
+            patch_surface: Vec::new(),
+            vertex_position: Vec::new(),
+            element_count: 0,
+            receiver_count: 0,
+            plan: None,
+        }
+    }
+
+    /// Appends surface `sm` (its first patch, vertex, element and receiver already set
+    /// to the mesh's counts) with its patches and vertices.
+    fn push_surface(&mut self, sm: SurfaceMesh) {
+        let index = self.surfaces.len() as u32;
+        let (u, v, shape) = (sm.u, sm.v, sm.shape);
+        self.element_count += sm.element_count();
+        self.receiver_count += sm.receiver_count();
+        let area = shape.area() / (f64::from(u) * f64::from(v));
+        self.patch_center.reserve(sm.patch_count());
+        for j in 0..v {
+            for i in 0..u {
+                let s = (f64::from(i) + 0.5) / f64::from(u);
+                let t = (f64::from(j) + 0.5) / f64::from(v);
+                self.patch_center.push(shape.point(s, t));
+                self.patch_area.push(area);
+                self.patch_surface.push(index);
+            }
+        }
+        self.vertex_position.reserve(sm.vertex_count());
+        for j in 0..=v {
+            for i in 0..=u {
+                self.vertex_position.push(shape.point(f64::from(i) / f64::from(u), f64::from(j) / f64::from(v)));
+            }
+        }
+        self.surfaces.push(sm);
+    }
+
+    /// The scene surfaces the mesh covers (its pieces' surfaces).
+    pub fn scene_surface_count(&self) -> usize {
+        self.surfaces.last().map_or(0, |sm| sm.piece.surface as usize + 1)
+    }
+
+    /// The piece holding plan patch (i, j) of scene surface `surface`, and the patch's
+    /// (i, j) within it. In an unplanned mesh the patches are the surface's own.
+    pub fn piece_patch(&self, surface: usize, i: u32, j: u32) -> (usize, (u32, u32)) {
+        let piece = match &self.plan {
+            Some(plan) => plan.piece_of_patch[surface][(j * plan.patches[surface][0] + i) as usize] as usize,
+            None => surface,
+        };
+        let first = self.surfaces[piece].piece.first;
+        (piece, (i - first[0], j - first[1]))
     }
 
     pub fn patch_count(&self) -> usize {
@@ -297,6 +367,19 @@ impl Mesh {
         let patches = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();
         let area: f64 = patches.clone().map(|p| self.patch_area[p]).sum();
         patches.fold(DVec3::ZERO, |sum, p| sum + per_patch[p] * self.patch_area[p]) / area
+    }
+
+    /// The area-weighted mean over scene surface `s`'s pieces (in an unplanned mesh,
+    /// surface `s` itself) of `per_patch`.
+    pub fn scene_surface_mean(&self, s: usize, per_patch: &[DVec3]) -> DVec3 {
+        let (mut sum, mut area) = (DVec3::ZERO, 0.0);
+        for sm in self.surfaces.iter().filter(|sm| sm.piece.surface as usize == s) {
+            for p in sm.first_patch as usize..sm.first_patch as usize + sm.patch_count() {
+                sum += per_patch[p] * self.patch_area[p];
+                area += self.patch_area[p];
+            }
+        }
+        sum / area
     }
 
     pub fn vertex_count(&self) -> usize {

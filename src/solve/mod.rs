@@ -44,6 +44,7 @@ pub mod formfactor;
 pub mod kernel;
 pub mod visibility;
 
+mod adapt;
 mod band;
 mod coarse;
 mod control;
@@ -52,6 +53,7 @@ mod horizon;
 mod interpolate;
 mod isa;
 mod receiving;
+mod remesh;
 mod row;
 mod schedule;
 mod shooter;
@@ -65,4 +67,5 @@ mod tuning;
 mod test_rng;
 
 pub use control::{Cancel, Observer, Progress, Solution, SolveConfig, SolveStats, Stop};
+pub use adapt::{solve_adaptive, Refinement};
 pub use solver::{solve, Solver};

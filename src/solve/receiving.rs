@@ -67,6 +67,8 @@ impl Receiving {
 
 /// What step 1 of a shot reads: the shooter, for each receiving surface.
 pub(super) struct ReceivingContext<'a> {
+    /// The surfaces that receive this shot (`None`: all).
+    pub(super) only: Option<&'a [bool]>,
     pub(super) mesh: &'a Mesh,
     pub(super) occluders: &'a Occluders,
     pub(super) shooter_shape: &'a Parallelogram,
@@ -91,6 +93,7 @@ impl ReceivingContext<'_> {
         rec.candidates.clear();
         rec.shadows.clear();
         let facing = r != self.shooter_surface
+            && self.only.is_none_or(|only| only[r])
             && self.any_power
             && info.reflect.max_element() > 0.0
             && visibility::in_front(self.shooter_shape, &info.corners)

@@ -13,7 +13,7 @@ use glam::DVec3;
 use super::ambient;
 use super::band::ShotContext;
 use super::coarse::{coarse_grid, is_coarse_shot, receivers_with_pending};
-use super::control::{stop_before_shot, Cancel, Observer, Progress, Solution, SolveConfig, SolveStats};
+use super::control::{stop_before_shot, Cancel, Observer, Progress, Solution, SolveConfig, SolveStats, Stop};
 use super::gather::{GatherContext, GatherSlices};
 use super::isa::Kernel;
 use super::receiving::{Receiving, ReceivingContext};
@@ -28,51 +28,53 @@ use crate::scene::Scene;
 /// The progressive-refinement state: radiosity per receiver, unshot radiosity per
 /// element, and radiosity and unshot radiosity per patch.
 pub struct Solver<'m> {
-    mesh: &'m Mesh,
-    shadow_rays: u8,
+    pub(super) mesh: &'m Mesh,
+    pub(super) shadow_rays: u8,
     /// Each shot sends this times the shooter's unshot radiosity (see `run`).
-    relaxation: f64,
-    kernel: Kernel,
+    pub(super) relaxation: f64,
+    pub(super) kernel: Kernel,
     /// Per patch: reflectance and emission, copied from the material.
-    reflect: Vec<DVec3>,
-    emission: Vec<DVec3>,
-    radiosity: Vec<DVec3>,
-    unshot: Vec<DVec3>,
+    pub(super) reflect: Vec<DVec3>,
+    pub(super) emission: Vec<DVec3>,
+    pub(super) radiosity: Vec<DVec3>,
+    pub(super) unshot: Vec<DVec3>,
     /// Per element (patch by patch): unshot radiosity; a patch's is their mean.
-    element_unshot: Channels,
+    pub(super) element_unshot: Channels,
     /// Per patch: its unshot power, sum over its elements of area x |unshot| (over
     /// channels). Shooters are chosen, and the solve stopped, by it.
-    patch_power: Vec<f64>,
+    pub(super) patch_power: Vec<f64>,
     /// Per receiver, by channel (structure of arrays, so a row of receivers updates in
     /// three vector operations).
-    receiver_radiosity: Channels,
+    pub(super) receiver_radiosity: Channels,
     /// Per receiver: what the last shot added (valid where it was received: on the
     /// surfaces that got light, in a coarse shot only on their patches near the shooter).
-    delta: Channels,
+    pub(super) delta: Channels,
     /// Coarse shots: per surface its coarse receivers (the centres of each patch's
     /// quarters: `coarse_grid`), the bands over them, and what the last coarse shot
     /// added to each (valid on the quarters it was received on).
-    coarse_surfaces: Vec<SurfaceMesh>,
-    coarse_bands: Vec<Band>,
-    coarse_delta: Channels,
+    pub(super) coarse_surfaces: Vec<SurfaceMesh>,
+    pub(super) coarse_bands: Vec<Band>,
+    pub(super) coarse_delta: Channels,
     /// Per coarse receiver: what coarse shots added, not yet in `receiver_radiosity`
     /// (added to the receivers in its quarter of the patch when they are read).
-    pending: Channels,
-    surfaces: Vec<SurfaceInfo>,
-    bands: Vec<Band>,
-    occluders: Occluders,
+    pub(super) pending: Channels,
+    pub(super) surfaces: Vec<SurfaceInfo>,
+    pub(super) bands: Vec<Band>,
+    pub(super) occluders: Occluders,
     /// The current shot.
     pub(super) shooter: Shooter,
     /// Per surface, for the current shot.
-    receiving: Vec<Receiving>,
+    pub(super) receiving: Vec<Receiving>,
+    /// The surfaces that receive shots (`None`: all): set while new elements re-gather.
+    pub(super) only: Option<Vec<bool>>,
     /// Total unshot power and the patch with the most, kept current.
     pub(super) next: (f64, Option<usize>),
     /// The scene's size, for relative tolerances.
-    scale: f64,
+    pub(super) scale: f64,
     /// Sum over patches and channels of E x A.
-    emitted_power: f64,
-    shots: u64,
-    receiver_updates: u64,
+    pub(super) emitted_power: f64,
+    pub(super) shots: u64,
+    pub(super) receiver_updates: u64,
 }
 
 impl<'m> Solver<'m> {
@@ -110,6 +112,7 @@ impl<'m> Solver<'m> {
             coarse_delta: Channels::zeros(coarse_count),
             pending: Channels::zeros(coarse_count),
             receiving: vec![Receiving::default(); mesh.surfaces.len()],
+            only: None,
             surfaces,
             bands: bands_over(&mesh.surfaces),
             occluders,
@@ -248,12 +251,13 @@ impl<'m> Solver<'m> {
     /// receiving surface, the surfaces in parallel (`run_surfaces`): one fork-join a shot,
     /// not one a step, so no surface waits for the slowest one's step before. Returns the
     /// receivers updated.
-    fn receive(&mut self, shooter: usize, coarse: bool) -> u64 {
+    pub(super) fn receive(&mut self, shooter: usize, coarse: bool) -> u64 {
         let mesh = self.mesh;
         let rays = self.shadow_rays;
         let shooter_surface = mesh.patch_surface[shooter] as usize;
         let shot = &self.shooter;
         let prep = ReceivingContext {
+            only: self.only.as_deref(),
             mesh,
             occluders: &self.occluders,
             shooter_shape: &mesh.surfaces[shooter_surface].shape,
@@ -310,7 +314,7 @@ impl<'m> Solver<'m> {
     /// The unshot total and the next shooter (`self.next`), from the patches' unshot
     /// power, in patch order (ties go to the lower index); the total summed in partial
     /// sums of `PATCH_CHUNK` patches (less rounding than one running sum).
-    fn find_next(&mut self) {
+    pub(super) fn find_next(&mut self) {
         let mut total = 0.0;
         let mut best: Option<(f64, usize)> = None;
         for (c, chunk) in self.patch_power.chunks(PATCH_CHUNK).enumerate() {
@@ -333,13 +337,31 @@ impl<'m> Solver<'m> {
     /// another thread every step is a cold hand-off to the pool, which is slower.
     pub fn run(mut self, config: &SolveConfig, observer: &mut dyn Observer, cancel: &Cancel) -> Solution {
         let start = Instant::now();
+        self.relaxation = relaxation(config.settings.relaxation);
+        let stop = self.run_until(config, observer, cancel, start, None);
+        self.finish(start, stop.unwrap_or(Stop::Converged))
+    }
+
+    /// Shoots until the stop rule stops the solve (returning why), or, with `pause`,
+    /// until the unshot fraction is at most `pause` (returning `None`). `start` is when
+    /// the solve began, for progress.
+    pub(super) fn run_until(
+        &mut self,
+        config: &SolveConfig,
+        observer: &mut dyn Observer,
+        cancel: &Cancel,
+        start: Instant,
+        pause: Option<f64>,
+    ) -> Option<Stop> {
         let settings = &config.settings;
-        self.relaxation = relaxation(settings.relaxation);
-        let stop = loop {
+        loop {
             let (unshot, shooter) = self.unshot_power();
             let cancelled = cancel.is_cancelled();
             if let Some(stop) = stop_before_shot(unshot, shooter, self.emitted_power, self.shots, settings, cancelled) {
-                break stop;
+                return Some(stop);
+            }
+            if pause.is_some_and(|p| self.unshot_fraction() <= p) {
+                return None;
             }
             if let Some(p) = shooter {
                 self.shoot(p);
@@ -348,9 +370,13 @@ impl<'m> Solver<'m> {
                 Progress { shots: self.shots, unshot_fraction: self.unshot_fraction(), elapsed: start.elapsed() };
             observer.progress(&progress);
             if config.snapshot_every > 0 && self.shots.is_multiple_of(config.snapshot_every) {
-                observer.snapshot(self.shots, &self);
+                observer.snapshot(self.shots, self);
             }
-        };
+        }
+    }
+
+    /// The solution, for a solve that began at `start` and stopped for `stop`.
+    pub(super) fn finish(self, start: Instant, stop: Stop) -> Solution {
         let stats = SolveStats {
             shots: self.shots,
             unshot_fraction: self.unshot_fraction(),
@@ -376,7 +402,7 @@ pub fn solve(scene: &Scene, mesh: &Mesh, observer: &mut dyn Observer, cancel: &C
 /// The relaxation factor used for a requested one: within [1, 1.9] (over-relaxed
 /// Southwell iteration converges for factors below 2; 1 is classic progressive
 /// refinement).
-fn relaxation(requested: f64) -> f64 {
+pub(super) fn relaxation(requested: f64) -> f64 {
     if requested.is_finite() {
         requested.clamp(1.0, 1.9)
     } else {
@@ -388,7 +414,6 @@ fn relaxation(requested: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::scene::Limits;
-    use crate::solve::Stop;
 
     #[test]
     fn a_solve_whose_unshot_light_turns_non_finite_stops_at_once_as_diverged() {

@@ -1,0 +1,138 @@
+//! The adaptive solve (`mesh adaptive`): the solver's own plan (`Plan::automatic`),
+//! refined as the solution evolves. At each unshot fraction of `PAUSES` the solve stops,
+//! finds the patches whose elements disagree with their neighbours by more than the
+//! tolerance times the scene's mean radiosity, splits their elements (`Plan::refine`:
+//! 2:1 balanced, within the budget), moves onto the refined mesh (`Solver::remesh`: the
+//! new elements re-gather the light shot so far) and goes on.
+
+use std::time::Instant;
+
+use glam::DVec3;
+
+use super::control::{Cancel, Observer, Solution, SolveConfig};
+use super::solver::{relaxation, Solver};
+use super::tuning::PAUSES;
+use crate::mesh::field::Field;
+use crate::mesh::plan::MAX_LEVEL;
+use crate::mesh::{Mesh, Plan};
+use crate::scene::Scene;
+
+/// How far an adaptive solve refines.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Refinement {
+    /// A patch is refined where two neighbouring elements differ by more than this
+    /// times the scene's mean radiosity.
+    pub tolerance: f64,
+    /// The most elements the mesh may have.
+    pub budget: u64,
+}
+
+/// Solves `scene` on a mesh of its own that follows the light, starting from `plan`.
+/// Returns the mesh it ended on and the solution on it.
+pub fn solve_adaptive(
+    scene: &Scene,
+    plan: Plan,
+    refinement: Refinement,
+    config: &SolveConfig,
+    observer: &mut dyn Observer,
+    cancel: &Cancel,
+) -> (Mesh, Solution) {
+    let start = Instant::now();
+    let mesh = Mesh::from_plan(scene, &plan);
+    let mut solver = Solver::new(scene, &mesh);
+    solver.relaxation = relaxation(config.settings.relaxation);
+    let run = Run { scene, refinement, config, start };
+    let (finer, solution) = run.go(solver, plan, 0, observer, cancel);
+    (finer.unwrap_or(mesh), solution)
+}
+
+struct Run<'a> {
+    scene: &'a Scene,
+    refinement: Refinement,
+    config: &'a SolveConfig,
+    start: Instant,
+}
+
+impl Run<'_> {
+    /// Goes on with `solver` (on the mesh of `plan`) from pause `round`; returns the mesh
+    /// it refined to, if it did, and the solution.
+    fn go(
+        &self,
+        mut solver: Solver<'_>,
+        mut plan: Plan,
+        mut round: usize,
+        observer: &mut dyn Observer,
+        cancel: &Cancel,
+    ) -> (Option<Mesh>, Solution) {
+        loop {
+            let pause = PAUSES.get(round).copied().filter(|&p| p > self.config.settings.threshold);
+            if let Some(stop) = solver.run_until(self.config, observer, cancel, self.start, pause) {
+                return (None, solver.finish(self.start, stop));
+            }
+            round += 1;
+            let wanted = to_refine(&solver, &plan, self.refinement.tolerance);
+            if plan.refine(&wanted, self.refinement.budget) == 0 {
+                continue;
+            }
+            let mesh = Mesh::from_plan(self.scene, &plan);
+            if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
+                eprintln!("round {round}: shots {} unshot {:.4} -> {} elements at {:.3} s", solver.shots(), solver.unshot_fraction(), mesh.element_count(), self.start.elapsed().as_secs_f64());
+            }
+            let finer = solver.remesh(self.scene, &mesh);
+            if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
+                eprintln!("  remeshed at {:.3} s", self.start.elapsed().as_secs_f64());
+            }
+            drop(solver);
+            let (deeper, solution) = self.go(finer, plan, round, observer, cancel);
+            return (Some(deeper.unwrap_or(mesh)), solution);
+        }
+    }
+}
+
+/// The plan patches (surface, row-major patch) to refine, worst first: those holding an
+/// element that differs from a neighbour by more than `tolerance` times the scene's mean
+/// radiosity (the mean of the three channels, over its reflecting surfaces by area).
+fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)> {
+    let mesh = solver.mesh();
+    let values = solver.receiver_radiosity();
+    let Some(field) = Field::new(mesh, &values) else { return Vec::new() };
+    let light = |v: DVec3| v.element_sum() / 3.0;
+    let (mut sum, mut area) = (0.0, 0.0);
+    for sm in mesh.surfaces.iter().filter(|sm| sm.has_elements) {
+        let a = sm.shape.area() / sm.receiver_count() as f64;
+        let first = sm.first_receiver as usize;
+        sum += values[first..first + sm.receiver_count()].iter().map(|&v| light(v) * a).sum::<f64>();
+        area += sm.shape.area();
+    }
+    if area <= 0.0 || sum <= 0.0 {
+        return Vec::new();
+    }
+    let limit = tolerance * sum / area;
+    let mut wanted = Vec::new();
+    for (s, sp) in plan.surfaces.iter().enumerate() {
+        if !sp.has_elements {
+            continue;
+        }
+        let [cx, cy] = field.lattice(s);
+        let per = sp.elements.map(|e| u64::from(e) << MAX_LEVEL);
+        let mut worst = vec![0.0f64; sp.patch_count()];
+        for c in field.cells(s) {
+            let here = light(values[c.receiver]);
+            let mut differ: f64 = 0.0;
+            for (x, y) in [(c.x.wrapping_sub(1), c.y), (c.x + c.size, c.y), (c.x, c.y.wrapping_sub(1)), (c.x, c.y + c.size)] {
+                if x < cx && y < cy {
+                    differ = differ.max((light(values[field.cell(s, x, y).receiver]) - here).abs());
+                }
+            }
+            let k = (c.y / per[1]) as usize * sp.patches[0] as usize + (c.x / per[0]) as usize;
+            worst[k] = worst[k].max(differ);
+        }
+        for (k, &w) in worst.iter().enumerate() {
+            if w > limit && sp.levels[k] < MAX_LEVEL {
+                wanted.push((w, s, k));
+            }
+        }
+    }
+    wanted.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+    wanted.into_iter().map(|(_, s, k)| (s, k)).collect()
+}
