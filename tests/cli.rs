@@ -85,3 +85,48 @@ fn serve_refuses_a_timeout_that_would_overflow_its_deadlines() {
         assert!(err.contains("is not in"), "{flag}: {err}");
     }
 }
+
+#[test]
+fn max_elements_reaches_the_limits_from_the_flag_and_the_environment() {
+    let dir = temp_dir("max-elements");
+    let script = std::fs::read_to_string("scenes/twopatch.gn").unwrap();
+    let plain = dir.join("plain.gn");
+    std::fs::write(&plain, &script).unwrap();
+    let budgeted = dir.join("budget.gn");
+    let render = "gn_render top threshold 0.001";
+    assert!(script.contains(render));
+    std::fs::write(&budgeted, script.replace(render, &format!("{render} budget 5000"))).unwrap();
+    let (plain, budgeted) = (plain.to_str().unwrap(), budgeted.to_str().unwrap());
+    let summary = |out: &std::process::Output| {
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    // No budget: the limit is the budget, by default, from the flag and from the environment.
+    assert!(summary(&gnrad(&["check", plain])).contains("mesh adaptive (tolerance 0.05, budget 2000000)"));
+    assert!(summary(&gnrad(&["check", plain, "--max-elements", "4000"])).contains("budget 4000)"));
+    let from_env = Command::new(env!("CARGO_BIN_EXE_gnrad"))
+        .args(["check", plain])
+        .env("GNRAD_MAX_ELEMENTS", "3000")
+        .output()
+        .unwrap();
+    assert!(summary(&from_env).contains("budget 3000)"));
+    // A budget over the limit is a script error at the option.
+    assert!(summary(&gnrad(&["check", budgeted, "--max-elements", "5000"])).contains("budget 5000)"));
+    for command in ["check", "solve", "render"] {
+        let out = gnrad(&[command, budgeted, "--max-elements", "4999"]);
+        assert_eq!(out.status.code(), Some(2), "{command}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let column = script.lines().last().unwrap().len() + " budget ".len() + 1;
+        let line = script.lines().count();
+        assert!(
+            err.contains(&format!(
+                "{budgeted}:{line}:{column}: error: a budget of 5000 elements is over the limit of 4999"
+            )),
+            "{command}: {err}"
+        );
+    }
+    // A limit below one element is refused as a flag.
+    let out = gnrad(&["check", plain, "--max-elements", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-elements"));
+}

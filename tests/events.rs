@@ -27,6 +27,7 @@ fn jobs() -> Arc<Jobs> {
         retain_finished: 10,
         max_frames: 4,
         max_shots: 1000,
+        max_elements: 10_000,
         lease: Duration::from_secs(30),
         max_attempts: 3,
         progress_every: Duration::from_secs(1),

@@ -4,7 +4,7 @@
 mod common;
 
 use common::solve::{base_with_line, errors, BASE};
-use gnrad::gn::LineIndex;
+use gnrad::gn::{LimitExceeded, LineCol, LineIndex};
 use gnrad::scene::{Limits, Scene};
 
 struct Case {
@@ -26,6 +26,7 @@ fn cases() -> Vec<Case> {
     v.extend(name_cases());
     v.extend(value_cases());
     v.extend(kind_and_limit_cases());
+    v.extend(mesh_cases());
     v
 }
 
@@ -348,6 +349,54 @@ fn kind_and_limit_cases() -> Vec<Case> {
     ]
 }
 
+/// `gn_render`'s adaptive-mesh options: `mesh`, `tolerance` and `budget`.
+fn mesh_cases() -> Vec<Case> {
+    let render = |text: &str| base_with_line(6, &format!("gn_render cam {text}"));
+    vec![
+        Case {
+            help: Some("did you mean `fixed`?"),
+            ..case("unknown mesh", render("mesh fixd"), 6, 20, "unknown mesh `fixd`: expected `adaptive` or `fixed`")
+        },
+        Case {
+            help: Some("did you mean `tolerance`?"),
+            ..case("misspelt tolerance", render("mesh adaptive toleranse 0.1"), 6, 29, "unknown option `toleranse`")
+        },
+        case(
+            "tolerance zero",
+            render("tolerance 0"),
+            6,
+            25,
+            "tolerance is a fraction of the scene's mean radiosity, in (0, 1]; found 0",
+        ),
+        case("tolerance over 1", render("tolerance 1.5"), 6, 25, "in (0, 1]; found 1.5"),
+        case("tolerance not a number", render("tolerance fine"), 6, 25, "expected a number, found `fine`"),
+        case("budget zero", render("budget 0"), 6, 22, "budget must be at least 1 element"),
+        case("budget negative", render("budget -5"), 6, 22, "expected a whole number >= 0, found `-5`"),
+        case("budget fractional", render("budget 1.5"), 6, 22, "expected a whole number, found `1.5`"),
+        case(
+            "budget over the element limit",
+            render("budget 2000001"),
+            6,
+            22,
+            "a budget of 2000001 elements is over the limit of 2000000",
+        ),
+        case(
+            "tolerance with mesh fixed",
+            render("mesh fixed tolerance 0.1"),
+            6,
+            36,
+            "`tolerance` applies only with mesh adaptive, and this render has `mesh fixed`",
+        ),
+        case(
+            "budget with mesh fixed",
+            render("budget 10 mesh fixed"),
+            6,
+            22,
+            "`budget` applies only with mesh adaptive, and this render has `mesh fixed`",
+        ),
+    ]
+}
+
 /// The errors refusing `script` within the default limits.
 fn errors_of(script: &str) -> Vec<(usize, usize, String, Option<String>)> {
     errors(script, &Limits::default())
@@ -429,4 +478,35 @@ fn exponential_variable_growth_is_refused() {
     script.push_str(BASE);
     let errors = errors_of(&script);
     assert!(errors.iter().any(|e| e.2.contains("too long after substitution")), "{errors:?}");
+}
+
+#[test]
+fn a_budget_over_the_element_limit_names_max_elements_at_the_option() {
+    let limits = Limits { max_elements: 5000, ..Limits::default() };
+    let script = base_with_line(6, "gn_render cam budget 5001");
+    let errors = Scene::from_script(&script, &limits).unwrap_err();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    let e = &errors[0];
+    assert_eq!(e.limit, Some(LimitExceeded { name: "max_elements", value: 5000 }));
+    assert_eq!(LineIndex::new(&script).line_col(e.span.start), LineCol { line: 6, column: 22 });
+    assert_eq!(e.message, "a budget of 5001 elements is over the limit of 5000");
+    // A budget at the limit is accepted; no budget is the limit.
+    let at = Scene::from_script(&base_with_line(6, "gn_render cam budget 5000"), &limits).unwrap();
+    assert_eq!(at.solve.budget, 5000);
+    assert_eq!(Scene::from_script(BASE, &limits).unwrap().solve.budget, 5000);
+    // Whatever the configured limit, the mesh numbers at most 2^29 elements.
+    let unbounded = Limits { max_elements: u64::MAX, ..Limits::default() };
+    assert_eq!(Scene::from_script(BASE, &unbounded).unwrap().solve.budget, 1 << 29);
+    let over = base_with_line(6, &format!("gn_render cam budget {}", (1u64 << 29) + 1));
+    let errors = Scene::from_script(&over, &unbounded).unwrap_err();
+    assert_eq!(errors[0].limit, Some(LimitExceeded { name: "max_elements", value: 1 << 29 }));
+}
+
+#[test]
+fn options_for_the_adaptive_mesh_with_mesh_fixed_are_each_reported() {
+    let errors = errors_of(&base_with_line(6, "gn_render cam tolerance 0.1 mesh fixed budget 10"));
+    let at: Vec<(usize, usize)> = errors.iter().map(|e| (e.0, e.1)).collect();
+    assert_eq!(at, [(6, 25), (6, 47)], "{errors:?}");
+    assert!(errors.iter().all(|e| e.2.contains("only with mesh adaptive")), "{errors:?}");
+    assert_eq!(errors[0].3.as_deref(), Some("drop `tolerance`, or use `mesh adaptive`"));
 }

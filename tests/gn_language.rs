@@ -3,7 +3,7 @@
 mod common;
 
 use common::solve::{load, scene, shipped_scenes, BASE};
-use gnrad::scene::Shade;
+use gnrad::scene::{Limits, MeshMode, Shade, SolveSettings};
 
 /// `BASE` with its floor as 2 x 3 patches, so that a swapped pair of counts shows.
 fn room() -> String {
@@ -57,6 +57,27 @@ fn defaults_are_as_documented() {
     assert_eq!(s.solve.threshold, 0.1);
     assert_eq!(s.solve.max_shots, None);
     assert_eq!(s.solve.shadow_rays, 4);
+    assert_eq!((s.solve.mesh, s.solve.tolerance, s.solve.budget), (MeshMode::Adaptive, 0.05, 2_000_000));
+    assert_eq!(SolveSettings::DEFAULT_TOLERANCE, 0.05);
+    assert_eq!(Limits::default().max_elements, 2_000_000);
+}
+
+#[test]
+fn mesh_tolerance_and_budget_reach_the_solve_settings() {
+    let render = |options: &str| scene(&room().replace("gn_render cam", &format!("gn_render cam {options}"))).solve;
+    for form in ["mesh fixed", "-mesh fixed", "mesh {fixed}"] {
+        assert_eq!(render(form).mesh, MeshMode::Fixed, "{form}");
+    }
+    let s = render("mesh adaptive tolerance 0.2 budget 300");
+    assert_eq!((s.mesh, s.tolerance, s.budget), (MeshMode::Adaptive, 0.2, 300));
+    let s = render("-budget 7 -tolerance 1e-3");
+    assert_eq!((s.mesh, s.tolerance, s.budget), (MeshMode::Adaptive, 0.001, 7));
+    // The bounds: a tolerance of 1 and a budget of 1 are allowed.
+    let s = render("tolerance 1 budget 1");
+    assert_eq!((s.tolerance, s.budget), (1.0, 1));
+    // `mesh fixed` keeps the other settings.
+    let s = render("threshold 0.01 maxshots 9 overshoot 1.2 mesh fixed");
+    assert_eq!((s.threshold, s.max_shots, s.relaxation, s.mesh), (0.01, Some(9), 1.2, MeshMode::Fixed));
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! A node among its jobs and its store: store outages logged once (not once a second),
-//! leases reported lost only to the node that really took them, and one process per
-//! node id and per data directory.
+//! leases reported lost only to the node that really took them, one process per node id
+//! and per data directory, and each job's element budget held to the node's own limit.
 
 mod common;
 
@@ -27,6 +27,7 @@ fn config(node: &str) -> JobsConfig {
         retain_finished: 100,
         max_frames: 4,
         max_shots: 100,
+        max_elements: 10_000,
         lease: Duration::from_secs(30),
         max_attempts: 3,
         progress_every: Duration::from_secs(1),
@@ -285,6 +286,27 @@ fn a_run_that_ends_as_its_heartbeat_is_sent_is_not_reported_lost_to_another_node
     assert_eq!(logs.count("lease lost to another node"), 1, "{text}");
     assert!(text.contains("holder=node-b"), "{text}");
     assert!(!jobs.still_held(taken, claim.attempt));
+    jobs.release(claim.id, claim.attempt);
+}
+
+#[test]
+fn a_claimed_job_keeps_its_budget_within_this_nodes_element_limit() {
+    let jobs = Jobs::new(Arc::new(SqliteBackend::in_memory().unwrap()), config("budget")).unwrap();
+    assert_eq!(config("budget").max_elements, 10_000);
+    // Validated where the limit is 2,000,000 and no budget is given; solved here.
+    let (scene, script) = twopatch();
+    assert_eq!(scene.solve.budget, 2_000_000);
+    jobs.submit(&scene, script.clone()).unwrap();
+    let claim = jobs.claim().unwrap();
+    assert_eq!(claim.scene.solve.budget, 10_000);
+    jobs.release(claim.id, claim.attempt);
+    // A budget within this node's limit is the script's.
+    let render = "gn_render top threshold 0.001";
+    assert!(script.contains(render));
+    let small = script.replace(render, &format!("{render} budget 500"));
+    jobs.submit(&Scene::from_script(&small, &Limits::default()).unwrap(), small).unwrap();
+    let claim = jobs.claim().unwrap();
+    assert_eq!(claim.scene.solve.budget, 500);
     jobs.release(claim.id, claim.attempt);
 }
 

@@ -105,6 +105,15 @@ async fn bad_input_gets_the_right_problem() {
     assert_eq!(p["limit"]["name"], "max_patches");
     assert_eq!(p["limit"]["value"], 200_000);
 
+    // A budget over the element limit: 422 naming it, at the option.
+    let budget = scene("twopatch.gn").replace("gn_render top threshold 0.001", "gn_render top budget 1000001");
+    let p: Value = post_script(&server, &budget).await.json().await;
+    assert_eq!((p["status"].as_u64(), p["code"].as_str()), (Some(422), Some("scene_too_large")));
+    assert_eq!(p["limit"]["name"], "max_elements");
+    assert_eq!(p["limit"]["value"], 1_000_000);
+    let line = budget.lines().count() as u64;
+    assert_eq!((p["errors"][0]["line"].as_u64(), p["errors"][0]["column"].as_u64()), (Some(line), Some(22)), "{p}");
+
     // Not UTF-8: 422 at the byte.
     let r = server
         .post("/v1/jobs")

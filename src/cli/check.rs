@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use super::{with_scene, LimitArgs};
-use crate::scene::Shade;
+use crate::scene::{MeshMode, Shade};
 
 #[derive(Debug, clap::Args)]
 pub struct CheckArgs {
@@ -34,8 +34,13 @@ pub fn run(args: &CheckArgs) -> anyhow::Result<ExitCode> {
             c.iteration,
             if c.add_ambient { ", addambient" } else { "" }
         );
-        let max = scene.solve.max_shots.map_or("none".to_string(), |m| m.to_string());
-        println!("  solve:     threshold {}, maxshots {}", scene.solve.threshold, max);
+        let s = &scene.solve;
+        let max = s.max_shots.map_or("none".to_string(), |m| m.to_string());
+        let mesh = match s.mesh {
+            MeshMode::Adaptive => format!("adaptive (tolerance {}, budget {})", s.tolerance, s.budget),
+            MeshMode::Fixed => "fixed".to_string(),
+        };
+        println!("  solve:     threshold {}, maxshots {}, mesh {}", s.threshold, max, mesh);
         Ok(ExitCode::SUCCESS)
     })
 }

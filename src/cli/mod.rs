@@ -42,11 +42,16 @@ pub struct LimitArgs {
     /// Refuse scenes with more patches than this.
     #[arg(long, default_value_t = Limits::default().max_patches, env = "GNRAD_MAX_PATCHES")]
     pub max_patches: u64,
+    /// The most elements the adaptive mesh may make in a solve (a script's `budget` over
+    /// this is refused; a script without one gets this).
+    #[arg(long, default_value_t = Limits::default().max_elements, env = "GNRAD_MAX_ELEMENTS",
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_elements: u64,
 }
 
 impl LimitArgs {
     pub fn limits(&self) -> Limits {
-        Limits { max_patches: self.max_patches, ..Limits::default() }
+        Limits { max_patches: self.max_patches, max_elements: self.max_elements, ..Limits::default() }
     }
 }
 

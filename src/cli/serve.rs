@@ -37,6 +37,11 @@ pub struct ServeArgs {
     /// Largest accepted scene, in patches (422 beyond it).
     #[arg(long, default_value_t = Config::default().limits.max_patches, env = "GNRAD_MAX_PATCHES")]
     pub max_patches: u64,
+    /// The most elements a job's adaptive mesh may make (422 for a script `budget` over
+    /// it; a script without one gets this).
+    #[arg(long, default_value_t = Config::default().limits.max_elements, env = "GNRAD_MAX_ELEMENTS",
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_elements: u64,
     /// The most shots any job may take.
     #[arg(long, default_value_t = Config::default().max_shots, env = "GNRAD_MAX_SHOTS")]
     pub max_shots: u64,
@@ -117,6 +122,7 @@ impl ServeArgs {
         let derived = Limits::for_script_bytes(self.max_body);
         let limits = Limits {
             max_patches: self.max_patches,
+            max_elements: self.max_elements,
             max_script_bytes: self.max_body,
             max_variable_bytes: self.max_variable_bytes.unwrap_or(derived.max_variable_bytes),
             max_expanded_bytes: self.max_expanded_bytes.unwrap_or(derived.max_expanded_bytes),
@@ -180,4 +186,27 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
 
 fn default_log_filter() -> tracing_subscriber::filter::Targets {
     tracing_subscriber::filter::Targets::new().with_default(tracing::Level::INFO)
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser as _;
+
+    use super::*;
+    use crate::cli::{Args, Command};
+
+    fn config(flags: &[&str]) -> Config {
+        let args = Args::try_parse_from(["gnrad", "serve"].iter().chain(flags)).expect("the flags parse");
+        let Command::Serve(serve) = args.command else { panic!("not serve") };
+        serve.config().expect("a config")
+    }
+
+    #[test]
+    fn serve_max_elements_reaches_the_service_limits_beside_max_patches() {
+        let defaults = config(&[]).limits;
+        assert_eq!((defaults.max_patches, defaults.max_elements), (200_000, 1_000_000));
+        let set = config(&["--max-elements", "12345", "--max-patches", "678"]).limits;
+        assert_eq!((set.max_patches, set.max_elements), (678, 12345));
+        assert!(Args::try_parse_from(["gnrad", "serve", "--max-elements", "0"]).is_err());
+    }
 }

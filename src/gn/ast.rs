@@ -169,7 +169,8 @@ impl CameraDecl {
 }
 
 /// `gn_render CAMERA ...`: options `threshold`, `maxshots`, `overshoot` (each shot sends
-/// F times the unshot radiosity).
+/// F times the unshot radiosity), `mesh` (`adaptive` or `fixed`), and with an adaptive
+/// mesh `tolerance` (where elements are refined) and `budget` (the most elements).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderDecl {
     pub span: Span,
@@ -182,5 +183,8 @@ impl RenderDecl {
         threshold: number -> Spanned<f64>;
         maxshots: count -> Spanned<u64>;
         overshoot: number -> Spanned<f64>;
+        mesh: name -> Spanned<&str>;
+        tolerance: number -> Spanned<f64>;
+        budget: count -> Spanned<u64>;
     }
 }

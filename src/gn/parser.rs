@@ -69,6 +69,9 @@ const RENDER_OPTIONS: &[OptSpec] = &[
     opt("threshold", Kind::Number, "a fraction of the emitted power"),
     opt("maxshots", Kind::Count, "a number of shots"),
     opt("overshoot", Kind::Number, "a factor from 1 to 1.9"),
+    opt("mesh", Kind::Name, "adaptive or fixed"),
+    opt("tolerance", Kind::Number, "a fraction of the mean radiosity"),
+    opt("budget", Kind::Count, "a number of elements"),
 ];
 
 /// A parse: the declarations that parsed, and the errors found.

@@ -3,6 +3,7 @@
 //! words and never need to report a script error.
 
 mod numbers;
+mod settings;
 mod validate;
 
 use std::sync::atomic::AtomicBool;
@@ -30,6 +31,9 @@ pub struct Limits {
     /// Total elements over all surfaces (a patch without `elements` is one element):
     /// bounds the solver's memory and time per shot.
     pub max_patches: u64,
+    /// Elements the adaptive mesh may make in a solve, in all: the largest `budget` a
+    /// script may give, and the budget of one that gives none.
+    pub max_elements: u64,
     /// Image width x height.
     pub max_pixels: u64,
     /// Anti-aliasing samples per pixel side.
@@ -71,6 +75,7 @@ impl Default for Limits {
             max_expanded_bytes: max_script_bytes * Limits::EXPANDED_BYTES_PER_SCRIPT_BYTE,
             max_surfaces: 20_000,
             max_patches: 1_000_000,
+            max_elements: 2_000_000,
             max_pixels: 4096 * 4096,
             max_samples: 8,
         }
@@ -175,10 +180,29 @@ pub struct SolveSettings {
     /// fewer shots to a given threshold and ends nearer the converged solution, but
     /// intermediate images may darken where light is taken back. In [1, 1.9].
     pub relaxation: f64,
+    /// How the solver meshes the scene (`gn_render ... mesh adaptive|fixed`).
+    pub mesh: MeshMode,
+    /// With `mesh adaptive`: an element's patch is refined where neighbouring elements'
+    /// radiosities differ by more than this fraction of the scene's mean radiosity. In (0, 1].
+    pub tolerance: f64,
+    /// With `mesh adaptive`: the most elements the mesh may have in all: the script's
+    /// `budget` (at least 1), else [`Limits::max_elements`] (capped at 2^29).
+    pub budget: u64,
 }
 
 impl SolveSettings {
     pub const DEFAULT_RELAXATION: f64 = 1.0;
+    pub const DEFAULT_TOLERANCE: f64 = 0.05;
+}
+
+/// How the solver meshes a scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MeshMode {
+    /// The solver picks its own shooting patches and receiving elements, and refines
+    /// elements where the light varies (the default).
+    Adaptive,
+    /// Every patch shoots and its elements receive, with no refinement.
+    Fixed,
 }
 
 impl Scene {

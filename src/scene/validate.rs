@@ -5,7 +5,7 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
-use super::numbers;
+use super::{numbers, settings};
 use super::{Camera, Limits, Material, Scene, Shade, SolveSettings, Surface};
 use crate::gn::ast::{CameraDecl, Decl, MaterialDecl, ModelDecl, RenderDecl, Spanned};
 use crate::gn::diag::{list_names, nearest, shown};
@@ -15,7 +15,7 @@ const CHANNELS: [&str; 3] = ["red", "green", "blue"];
 
 /// Elements in a scene at most, whatever the configured limit: the mesh numbers elements
 /// and their vertices (at most 4 per element) in 32 bits.
-const MAX_ELEMENTS: u64 = 1 << 29;
+pub(super) const MAX_ELEMENTS: u64 = 1 << 29;
 /// Patches x elements along one side of a surface at most.
 const MAX_SIDE: u64 = 1 << 28;
 
@@ -137,7 +137,7 @@ pub fn validate(ast: &Ast, src: &str, limits: &Limits, syntax_ok: bool) -> Resul
             );
             continue;
         }
-        let settings = v.render_settings(r);
+        let settings = settings::solve_settings(r, limits).map_err(|e| v.errors.extend(e)).ok();
         let camera = match checked_cameras.iter().find(|(n, _)| *n == r.camera.value) {
             Some((_, camera)) => camera.clone(),
             None => {
@@ -534,40 +534,5 @@ impl<'s> Validator<'s> {
                 exposure,
             })
             .map(|cam| (cam, shadows as u8))
-    }
-
-    fn render_settings(&mut self, r: &RenderDecl) -> Option<SolveSettings> {
-        let before = self.errors.len();
-        let threshold = r.threshold().map_or(0.1, |t| t.value);
-        if let Some(t) = r.threshold() {
-            if !(t.value > 0.0 && t.value <= 1.0) {
-                self.error(
-                    t.span,
-                    format!("threshold is a fraction of the emitted power, in (0, 1]; found {}", t.value),
-                );
-            }
-        }
-        if let Some(m) = r.maxshots() {
-            if m.value == 0 {
-                self.error(m.span, "maxshots must be at least 1");
-            }
-        }
-        if let Some(o) = r.overshoot() {
-            if !(1.0..=1.9).contains(&o.value) {
-                self.errors.push(
-                    Diagnostic::new(
-                        o.span,
-                        format!("overshoot is a factor on each shot, from 1 to 1.9; found {}", o.value),
-                    )
-                    .with_help("1 is classic progressive refinement; 1.2 needs about 40% fewer shots"),
-                );
-            }
-        }
-        (self.errors.len() == before).then(|| SolveSettings {
-            threshold,
-            max_shots: r.maxshots().map(|m| m.value),
-            shadow_rays: 4,
-            relaxation: r.overshoot().map_or(SolveSettings::DEFAULT_RELAXATION, |o| o.value),
-        })
     }
 }

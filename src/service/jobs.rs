@@ -36,6 +36,8 @@ pub struct JobsConfig {
     pub max_frames: usize,
     /// Upper bound on any job's shots, whatever its script says.
     pub max_shots: u64,
+    /// Upper bound on any job's adaptive elements (its budget), whatever its script says.
+    pub max_elements: u64,
     /// A running job's lease: a node silent this long is taken for dead.
     pub lease: Duration,
     /// Runs a job gets before it is failed (each lost node costs one).
@@ -187,10 +189,11 @@ impl Jobs {
                         max_expanded_bytes: usize::MAX,
                         max_surfaces: usize::MAX,
                         max_patches: u64::MAX,
+                        max_elements: u64::MAX,
                         max_pixels: u64::MAX,
                         max_samples: u32::MAX,
                     };
-                    let scene = match Scene::from_script(&claimed.script, &limits) {
+                    let mut scene = match Scene::from_script(&claimed.script, &limits) {
                         Ok(scene) => scene,
                         Err(errors) => {
                             let message = errors.first().map_or_else(String::new, |e| e.message.clone());
@@ -200,6 +203,8 @@ impl Jobs {
                             continue;
                         }
                     };
+                    // A script without a `budget` gets this node's element limit.
+                    scene.solve.budget = scene.solve.budget.min(self.config.max_elements);
                     tracing::info!(job = %id, node = %self.config.node, attempt, "job transition to running");
                     let cancel = Cancel::new();
                     {

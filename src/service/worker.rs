@@ -192,6 +192,7 @@ mod tests {
             retain_finished: 10,
             max_frames: 4,
             max_shots: 100,
+            max_elements: 10_000,
             lease: Duration::from_secs(30),
             max_attempts: 3,
             progress_every: Duration::from_secs(1),

@@ -218,7 +218,15 @@ mod tests {
 
     #[test]
     fn a_solve_stops_for_divergence_first_then_convergence_the_shot_limit_and_cancellation() {
-        let settings = SolveSettings { threshold: 0.01, max_shots: Some(10), shadow_rays: 0, relaxation: 1.0 };
+        let settings = SolveSettings {
+            threshold: 0.01,
+            max_shots: Some(10),
+            shadow_rays: 0,
+            relaxation: 1.0,
+            mesh: crate::scene::MeshMode::Fixed,
+            tolerance: SolveSettings::DEFAULT_TOLERANCE,
+            budget: 1000,
+        };
         let diverged = Some(Stop::Diverged);
         // (unshot power, a shooter left, shots done, cancelled): the stop, emitting 2.
         let cases = [
