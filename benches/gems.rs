@@ -435,7 +435,7 @@ struct Copying {
 
 impl Observer for Copying {
     fn snapshot(&mut self, _shots: u64, solver: &Solver) {
-        self.values += displayed_radiosity(solver, false).len();
+        self.values += displayed_radiosity(solver, false, solver.mesh()).len();
     }
 }
 
@@ -834,7 +834,8 @@ fn written(runs: usize, reference: &Option<HashMap<String, f64>>) {
 /// surface against the reference, to try a variant of a room.
 fn file(path: &str, runs: usize, reference: &Option<HashMap<String, f64>>) {
     let scene = scene_file(path);
-    let run = if std::env::var_os("GNRAD_ADAPTIVE").is_some() { solve_adaptive(&scene, runs) } else { solve(&scene, runs) };
+    let run =
+        if std::env::var_os("GNRAD_ADAPTIVE").is_some() { solve_adaptive(&scene, runs) } else { solve(&scene, runs) };
     let st = &run.solution.stats;
     println!(
         "file/{path}: {} patches {} elements {} shots {:.3} s  {}",

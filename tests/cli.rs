@@ -48,7 +48,13 @@ fn a_missing_file_is_an_error_not_a_panic() {
 fn solve_exports_the_patch_json() {
     let dir = temp_dir("solve");
     let json = dir.join("twopatch.json");
-    let out = gnrad(&["solve", "scenes/twopatch.gn", "--patches", json.to_str().unwrap(), "--threads", "1"]);
+    // On the user's own patches (`mesh fixed`), each patch receives at its centre: the
+    // closed form below is the point form factor there.
+    let script = dir.join("twopatch.gn");
+    let text = std::fs::read_to_string("scenes/twopatch.gn").unwrap();
+    std::fs::write(&script, text.replace("gn_render top threshold 0.001", "gn_render top threshold 0.001 mesh fixed"))
+        .unwrap();
+    let out = gnrad(&["solve", script.to_str().unwrap(), "--patches", json.to_str().unwrap(), "--threads", "1"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
     for field in ["shots:", "unshot fraction:", "seconds:", "receiver updates:"] {

@@ -9,7 +9,7 @@ use glam::DVec3;
 use gnrad::mesh::Mesh;
 use gnrad::pipeline::FrameObserver;
 use gnrad::render::{self, Renderer};
-use gnrad::scene::{Limits, Scene};
+use gnrad::scene::{Limits, MeshMode, Scene};
 use gnrad::solve::{Cancel, SolveConfig, Solver};
 
 /// `BASE` with its floor's patches split into 3 x 4 elements: 2 x 2 x 12 elements and the
@@ -44,6 +44,12 @@ fn elements_parse_in_every_form_and_count() {
     let s = scene(&base().replace("gn_render cam", "gn_render cam overshoot 1.3"));
     assert_eq!(s.solve.relaxation, 1.3);
     assert_eq!(scene(&base()).solve.relaxation, 1.0);
+    // Unparsed by the fixed-mesh helper: the solver's own mesh overshoots by default.
+    let own = Scene::from_script(&base(), &Limits::default()).unwrap();
+    assert_eq!((own.solve.mesh, own.solve.relaxation), (MeshMode::Adaptive, 1.2));
+    let fixed =
+        Scene::from_script(&base().replace("gn_render cam", "gn_render cam mesh fixed"), &Limits::default()).unwrap();
+    assert_eq!((fixed.solve.mesh, fixed.solve.relaxation), (MeshMode::Fixed, 1.0));
 }
 
 #[test]

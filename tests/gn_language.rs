@@ -2,8 +2,13 @@
 
 mod common;
 
-use common::solve::{load, scene, shipped_scenes, BASE};
-use gnrad::scene::{Limits, MeshMode, Shade, SolveSettings};
+use common::solve::{load, shipped_scenes, BASE};
+use gnrad::scene::{Limits, MeshMode, Scene, Shade, SolveSettings};
+
+/// The scene a script describes, as the language gives it (no test defaults).
+fn parsed(src: &str) -> Scene {
+    Scene::from_script(src, &Limits::default()).unwrap_or_else(|e| panic!("script refused: {e:?}"))
+}
 
 /// `BASE` with its floor as 2 x 3 patches, so that a swapped pair of counts shows.
 fn room() -> String {
@@ -22,7 +27,7 @@ gn_model light recsurface 0 1 0  1 1 0  0 1 1 material lamp
 gn_camera cam -lookat {0.5 0.5 0} -eye {0.5 0.5 -2}
 gn_render cam
 ";
-    assert_eq!(scene(&room()), scene(spelled));
+    assert_eq!(parsed(&room()), parsed(spelled));
 }
 
 #[test]
@@ -38,14 +43,14 @@ gn_model light recsurface {{0 1 0} {1 1 0} {0 1 1}} material \"lamp\"
 gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0
 gn_render cam
 ";
-    let s = scene(src);
+    let s = parsed(src);
     assert_eq!(s.surfaces[0].subdivide, [2, 23]);
-    assert_eq!(s.materials, scene(&room()).materials);
+    assert_eq!(s.materials, parsed(&room()).materials);
 }
 
 #[test]
 fn defaults_are_as_documented() {
-    let s = scene(&room());
+    let s = parsed(&room());
     assert_eq!(s.materials[0].shade, Shade::Flat);
     assert_eq!(s.surfaces[1].subdivide, [1, 1]);
     let c = &s.camera;
@@ -64,7 +69,7 @@ fn defaults_are_as_documented() {
 
 #[test]
 fn mesh_tolerance_and_budget_reach_the_solve_settings() {
-    let render = |options: &str| scene(&room().replace("gn_render cam", &format!("gn_render cam {options}"))).solve;
+    let render = |options: &str| parsed(&room().replace("gn_render cam", &format!("gn_render cam {options}"))).solve;
     for form in ["mesh fixed", "-mesh fixed", "mesh {fixed}"] {
         assert_eq!(render(form).mesh, MeshMode::Fixed, "{form}");
     }
@@ -86,7 +91,7 @@ fn camera_options_reach_the_scene() {
         "gn_camera cam eye 0.5 0.5 -2 lookat 0.5 0.5 0",
         "gn_camera cam eye 0 0 0 view 0 0 2 up 0 2 0 fov 30 size 64 32 output a.ppm iteration 40 addambient shadows 1 samples 3 exposure 2",
     );
-    let s = scene(&(src + "\n").replace("gn_render cam", "gn_render cam threshold 0.01 maxshots 99"));
+    let s = parsed(&(src + "\n").replace("gn_render cam", "gn_render cam threshold 0.01 maxshots 99"));
     let c = &s.camera;
     assert_eq!(c.forward, glam::DVec3::Z);
     assert_eq!(c.up, glam::DVec3::Y);
@@ -103,7 +108,7 @@ fn camera_options_reach_the_scene() {
 #[test]
 fn declarations_may_come_in_any_order() {
     let reordered: String = room().lines().rev().map(|l| format!("{l}\n")).collect();
-    let (a, b) = (scene(&room()), scene(&reordered));
+    let (a, b) = (parsed(&room()), parsed(&reordered));
     assert_eq!(a.camera, b.camera);
     assert_eq!(a.patch_count(), b.patch_count());
 }

@@ -119,7 +119,8 @@ impl<'a> Field<'a> {
         let pieces = self.mesh.surfaces.iter().filter(move |sm| sm.piece.surface as usize == s);
         pieces.flat_map(move |sm| {
             let shift = MAX_LEVEL - sm.piece.level;
-            let (x0, y0) = (u64::from(sm.piece.first[0]) * (m << MAX_LEVEL), u64::from(sm.piece.first[1]) * (n << MAX_LEVEL));
+            let (x0, y0) =
+                (u64::from(sm.piece.first[0]) * (m << MAX_LEVEL), u64::from(sm.piece.first[1]) * (n << MAX_LEVEL));
             let (cols, rows) = sm.receiver_grid();
             (0..rows).flat_map(move |j| {
                 (0..cols).map(move |i| Cell {
@@ -172,10 +173,7 @@ const DISPLAY_TOTAL: u64 = 1 << 22;
 /// [`Mesh::with_elements`]): the user's patches; on Gouraud surfaces split into elements
 /// as fine as the plan's finest (up to `DISPLAY_SIDE` a side and `DISPLAY_TOTAL` in all),
 /// receiving at their vertices; on flat ones one value a patch.
-pub fn display_layout(scene: &crate::scene::Scene, planned: &Mesh) -> Vec<(Option<[u32; 2]>, bool)> {
-    let Some(plan) = &planned.plan else {
-        return scene.surfaces.iter().map(|s| (s.elements, s.elements.is_some() && s.vertex_receivers)).collect();
-    };
+pub fn display_layout(scene: &crate::scene::Scene, plan: &super::Plan) -> Vec<(Option<[u32; 2]>, bool)> {
     let wanted: Vec<Option<[u64; 2]>> = scene
         .surfaces
         .iter()
@@ -183,8 +181,8 @@ pub fn display_layout(scene: &crate::scene::Scene, planned: &Mesh) -> Vec<(Optio
         .map(|(s, surface)| {
             let gouraud = scene.materials[surface.material].shade == crate::scene::Shade::Gouraud;
             gouraud.then(|| {
-                let [p, q] = plan.patches[s].map(u64::from);
-                let [m, n] = plan.base_elements[s].map(u64::from);
+                let [p, q] = plan.surfaces[s].patches.map(u64::from);
+                let [m, n] = plan.surfaces[s].elements.map(u64::from);
                 let lattice = [p * (m << MAX_LEVEL), q * (n << MAX_LEVEL)];
                 [0, 1].map(|k| {
                     let user = u64::from(surface.subdivide[k]);
@@ -303,7 +301,8 @@ mod tests {
         assert!(checked > 1000);
         // The plain vertex-mean rule at T-vertices (without the edge interpolation) would
         // jump: the test's values differ between the fine elements along such an edge.
-        let levels: Vec<u8> = mesh.surfaces.iter().filter(|sm| sm.piece.surface == 1).map(|sm| sm.piece.level).collect();
+        let levels: Vec<u8> =
+            mesh.surfaces.iter().filter(|sm| sm.piece.surface == 1).map(|sm| sm.piece.level).collect();
         assert!(levels.contains(&2) && levels.contains(&1) && levels.contains(&0), "{levels:?}");
     }
 

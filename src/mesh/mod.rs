@@ -374,9 +374,10 @@ impl Mesh {
     pub fn scene_surface_mean(&self, s: usize, per_patch: &[DVec3]) -> DVec3 {
         let (mut sum, mut area) = (DVec3::ZERO, 0.0);
         for sm in self.surfaces.iter().filter(|sm| sm.piece.surface as usize == s) {
-            for p in sm.first_patch as usize..sm.first_patch as usize + sm.patch_count() {
-                sum += per_patch[p] * self.patch_area[p];
-                area += self.patch_area[p];
+            let patches = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();
+            for (b, a) in per_patch[patches.clone()].iter().zip(&self.patch_area[patches]) {
+                sum += *b * *a;
+                area += a;
             }
         }
         sum / area

@@ -318,7 +318,8 @@ mod tests {
         for (s, surface) in scene.surfaces.iter().enumerate() {
             let [p0, p1, p2] = surface.corners;
             let whole = Parallelogram::new(p0, p1, p2).unwrap();
-            let area: f64 = mesh.surfaces.iter().filter(|sm| sm.piece.surface as usize == s).map(|sm| sm.shape.area()).sum();
+            let area: f64 =
+                mesh.surfaces.iter().filter(|sm| sm.piece.surface as usize == s).map(|sm| sm.shape.area()).sum();
             assert!((area - whole.area()).abs() < 1e-9 * whole.area(), "surface {s}");
             let patches: usize =
                 mesh.surfaces.iter().filter(|sm| sm.piece.surface as usize == s).map(SurfaceMesh::patch_count).sum();

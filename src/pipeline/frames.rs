@@ -4,18 +4,22 @@
 
 use glam::DVec3;
 
+use crate::mesh::{field, Mesh};
 use crate::render::frame_thread::{self, FrameFeed};
 use crate::render::{Backlog, Frames, Image, Renderer};
 use crate::solve::{Cancel, Observer, Solver};
 
-/// What an intermediate image shows of a solve in progress: the radiosity per receiver
-/// (element resolution; one per patch where no surface has `elements`), with the ambient
-/// estimate added if asked. [`Renderer::render`] takes it as it is.
-pub fn displayed_radiosity(solver: &Solver, add_ambient: bool) -> Vec<DVec3> {
-    if add_ambient {
-        solver.receiver_radiosity_with_ambient()
+/// What an intermediate image shows of a solve in progress on the display mesh
+/// `display`: the radiosity per receiver (element resolution; one per patch where no
+/// surface has `elements`), with the ambient estimate added if asked, resampled from the
+/// solver's own mesh where it has one (`mesh adaptive`). [`Renderer::render`] on
+/// `display` takes it as it is.
+pub fn displayed_radiosity(solver: &Solver, add_ambient: bool, display: &Mesh) -> Vec<DVec3> {
+    let values = if add_ambient { solver.receiver_radiosity_with_ambient() } else { solver.receiver_radiosity() };
+    if solver.mesh().plan.is_some() {
+        field::resample(solver.mesh(), &values, display).1
     } else {
-        solver.receiver_radiosity()
+        values
     }
 }
 
@@ -43,7 +47,8 @@ impl<'r, F: FnMut(u64, Image)> FrameObserver<'r, F> {
 
     /// The frame for the solver's current state.
     pub fn frame(&self, solver: &Solver) -> Image {
-        let radiosity = displayed_radiosity(solver, self.frames.renderer().scene().camera.add_ambient);
+        let renderer = self.frames.renderer();
+        let radiosity = displayed_radiosity(solver, renderer.scene().camera.add_ambient, renderer.mesh());
         self.frames.render(&radiosity)
     }
 }
@@ -60,11 +65,12 @@ impl<F: FnMut(u64, Image)> Observer for FrameObserver<'_, F> {
 pub struct FeedObserver<'f, 'a, F> {
     feed: &'f mut FrameFeed<'a, F>,
     add_ambient: bool,
+    display: &'f Mesh,
 }
 
 impl<F: FnMut(u64, Image)> Observer for FeedObserver<'_, '_, F> {
     fn snapshot(&mut self, shots: u64, solver: &Solver) {
-        self.feed.push(shots, displayed_radiosity(solver, self.add_ambient));
+        self.feed.push(shots, displayed_radiosity(solver, self.add_ambient, self.display));
     }
 }
 
@@ -83,8 +89,9 @@ where
     F: FnMut(u64, Image) + Send,
 {
     let add_ambient = frames.renderer().scene().camera.add_ambient;
+    let display = frames.renderer().mesh();
     let cancelled = || cancel.is_cancelled();
-    frame_thread::run(frames, backlog, &cancelled, sink, |feed| solve(&mut FeedObserver { feed, add_ambient }))
+    frame_thread::run(frames, backlog, &cancelled, sink, |feed| solve(&mut FeedObserver { feed, add_ambient, display }))
 }
 
 #[cfg(test)]

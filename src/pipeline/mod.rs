@@ -13,10 +13,13 @@ use std::convert::Infallible;
 use std::time::Instant;
 
 use crate::export::{patches, Product};
-use crate::mesh::Mesh;
+use crate::mesh::field::{display_layout, resample};
+use crate::mesh::{Mesh, Plan};
 use crate::render::{Backlog, Frames, Image, Renderer};
-use crate::scene::Scene;
-use crate::solve::{Cancel, Observer, Progress, Solution, SolveConfig, SolveStats, Solver, Stop};
+use crate::scene::{MeshMode, Scene};
+use crate::solve::{
+    solve_adaptive, Cancel, Observer, Progress, Refinement, Solution, SolveConfig, SolveStats, Solver, Stop,
+};
 pub use frames::{displayed_radiosity, with_frame_thread, FrameObserver};
 
 /// What the caller hears of a run, on the solving thread (keep it quick).
@@ -49,17 +52,30 @@ pub struct Rendered {
     pub render_seconds: f64,
 }
 
-/// A scene ready to solve: its mesh and how to solve it.
+/// A scene ready to solve: its display mesh, the solver's plan, and how to solve it.
 pub struct Pipeline<'s> {
     scene: &'s Scene,
+    /// What images and patch JSON are made of: the user's patches (with `mesh adaptive`,
+    /// split into display elements as fine as the plan may refine), which with `mesh
+    /// fixed` the solver also works on.
     mesh: Mesh,
+    /// With `mesh adaptive`, the solver's starting plan.
+    plan: Option<Plan>,
     config: SolveConfig,
 }
 
 impl<'s> Pipeline<'s> {
     /// Meshes `scene`, to solve it with its own settings.
     pub fn new(scene: &'s Scene) -> Pipeline<'s> {
-        Pipeline { scene, mesh: Mesh::new(scene), config: SolveConfig::from_scene(scene) }
+        let config = SolveConfig::from_scene(scene);
+        match scene.solve.mesh {
+            MeshMode::Fixed => Pipeline { scene, mesh: Mesh::new(scene), plan: None, config },
+            MeshMode::Adaptive => {
+                let plan = Plan::automatic(scene);
+                let mesh = Mesh::with_elements(scene, display_layout(scene, &plan));
+                Pipeline { scene, mesh, plan: Some(plan), config }
+            }
+        }
     }
 
     /// Stops the solve after `max_shots` whatever the scene says (the service's cap).
@@ -72,6 +88,7 @@ impl<'s> Pipeline<'s> {
         self.scene
     }
 
+    /// The display mesh (the solver's too with `mesh fixed`).
     pub fn mesh(&self) -> &Mesh {
         &self.mesh
     }
@@ -144,8 +161,16 @@ impl<'s> Pipeline<'s> {
         Product { scene: self.scene, mesh: &self.mesh, solution: &rendered.solution, image: &rendered.image }
     }
 
+    /// Solves, returning the solution on the display mesh.
     fn run_solver(&self, observer: &mut dyn Observer, cancel: &Cancel) -> Solution {
-        Solver::new(self.scene, &self.mesh).run(&self.config, observer, cancel)
+        let Some(plan) = &self.plan else {
+            return Solver::new(self.scene, &self.mesh).run(&self.config, observer, cancel);
+        };
+        let settings = &self.scene.solve;
+        let refinement = Refinement { tolerance: settings.tolerance, budget: settings.budget };
+        let (mesh, solution) = solve_adaptive(self.scene, plan.clone(), refinement, &self.config, observer, cancel);
+        let (radiosity, receiver_radiosity) = resample(&mesh, &solution.receiver_radiosity, &self.mesh);
+        Solution { radiosity, receiver_radiosity, stats: solution.stats }
     }
 }
 

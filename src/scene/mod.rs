@@ -178,7 +178,9 @@ pub struct SolveSettings {
     /// radiosity that later shots take back. 1 (the default) is classic progressive
     /// refinement, whose intermediate images only ever brighten; 1.2 needs about 40%
     /// fewer shots to a given threshold and ends nearer the converged solution, but
-    /// intermediate images may darken where light is taken back. In [1, 1.9].
+    /// intermediate images may darken where light is taken back. In [1, 1.9]. The
+    /// default is 1.2 with `mesh adaptive` (the solver's choice) and 1 with `mesh fixed`
+    /// (the seed's).
     pub relaxation: f64,
     /// How the solver meshes the scene (`gn_render ... mesh adaptive|fixed`).
     pub mesh: MeshMode,
@@ -192,7 +194,17 @@ pub struct SolveSettings {
 
 impl SolveSettings {
     pub const DEFAULT_RELAXATION: f64 = 1.0;
+    pub const ADAPTIVE_RELAXATION: f64 = 1.2;
     pub const DEFAULT_TOLERANCE: f64 = 0.05;
+
+    /// The relaxation without `overshoot`: the solver's 1.2 with its own mesh, classic
+    /// progressive refinement with the user's.
+    pub fn default_relaxation(mesh: MeshMode) -> f64 {
+        match mesh {
+            MeshMode::Adaptive => SolveSettings::ADAPTIVE_RELAXATION,
+            MeshMode::Fixed => SolveSettings::DEFAULT_RELAXATION,
+        }
+    }
 }
 
 /// How the solver meshes a scene.

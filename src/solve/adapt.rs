@@ -76,7 +76,13 @@ impl Run<'_> {
             }
             let mesh = Mesh::from_plan(self.scene, &plan);
             if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
-                eprintln!("round {round}: shots {} unshot {:.4} -> {} elements at {:.3} s", solver.shots(), solver.unshot_fraction(), mesh.element_count(), self.start.elapsed().as_secs_f64());
+                eprintln!(
+                    "round {round}: shots {} unshot {:.4} -> {} elements at {:.3} s",
+                    solver.shots(),
+                    solver.unshot_fraction(),
+                    mesh.element_count(),
+                    self.start.elapsed().as_secs_f64()
+                );
             }
             let finer = solver.remesh(self.scene, &mesh);
             if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
@@ -90,8 +96,9 @@ impl Run<'_> {
 }
 
 /// The plan patches (surface, row-major patch) to refine, worst first: those holding an
-/// element that differs from a neighbour by more than `tolerance` times the scene's mean
-/// radiosity (the mean of the three channels, over its reflecting surfaces by area).
+/// element whose light bends across it (its neighbours' mean on either side, less its
+/// own, doubled) by more than `tolerance` times the scene's mean radiosity (the mean of
+/// the three channels, over its reflecting surfaces by area).
 fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)> {
     let mesh = solver.mesh();
     let values = solver.receiver_radiosity();
@@ -118,12 +125,15 @@ fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)
         let mut worst = vec![0.0f64; sp.patch_count()];
         for c in field.cells(s) {
             let here = light(values[c.receiver]);
-            let mut differ: f64 = 0.0;
-            for (x, y) in [(c.x.wrapping_sub(1), c.y), (c.x + c.size, c.y), (c.x, c.y.wrapping_sub(1)), (c.x, c.y + c.size)] {
-                if x < cx && y < cy {
-                    differ = differ.max((light(values[field.cell(s, x, y).receiver]) - here).abs());
-                }
-            }
+            let at = |x: u64, y: u64| (x < cx && y < cy).then(|| light(values[field.cell(s, x, y).receiver]));
+            // The second difference each way: how far the light bends across the element
+            // (a linear change is what Gouraud shading and a mean already get right).
+            let bend = |a: Option<f64>, b: Option<f64>| match (a, b) {
+                (Some(a), Some(b)) => (a + b - 2.0 * here).abs(),
+                _ => 0.0,
+            };
+            let differ = bend(at(c.x.wrapping_sub(1), c.y), at(c.x + c.size, c.y))
+                .max(bend(at(c.x, c.y.wrapping_sub(1)), at(c.x, c.y + c.size)));
             let k = (c.y / per[1]) as usize * sp.patches[0] as usize + (c.x / per[0]) as usize;
             worst[k] = worst[k].max(differ);
         }

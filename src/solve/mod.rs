@@ -66,6 +66,6 @@ mod tuning;
 #[cfg(test)]
 mod test_rng;
 
-pub use control::{Cancel, Observer, Progress, Solution, SolveConfig, SolveStats, Stop};
 pub use adapt::{solve_adaptive, Refinement};
+pub use control::{Cancel, Observer, Progress, Solution, SolveConfig, SolveStats, Stop};
 pub use solver::{solve, Solver};

@@ -139,7 +139,11 @@ fn for_each_patch(old: &Mesh, new: &Mesh, mut f: impl FnMut(usize, usize, Vec<Li
                         });
                     }
                 }
-                f(osm.first_patch as usize + (oj * osm.u + oi) as usize, nsm.first_patch as usize + (nj * nsm.u + ni) as usize, links);
+                f(
+                    osm.first_patch as usize + (oj * osm.u + oi) as usize,
+                    nsm.first_patch as usize + (nj * nsm.u + ni) as usize,
+                    links,
+                );
             }
         }
     }

@@ -11,13 +11,21 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 use gnrad::gn::LineIndex;
 use gnrad::mesh::Mesh;
-use gnrad::scene::{Limits, Scene};
+use gnrad::scene::{Limits, MeshMode, Scene, SolveSettings};
 use gnrad::solve::{Cancel, Solution, SolveConfig, Solver};
 
-/// The scene a script describes, within the default limits; a refused script fails the
-/// test with its errors.
+/// The scene a script describes, within the default limits, as the solver tests on the
+/// user's own mesh take it: `mesh fixed` (and its classic relaxation) unless the script
+/// names a mesh or an overshoot itself. A refused script fails the test with its errors.
 pub fn scene(src: &str) -> Scene {
-    Scene::from_script(src, &Limits::default()).unwrap_or_else(|e| panic!("script refused: {e:?}"))
+    let mut scene = Scene::from_script(src, &Limits::default()).unwrap_or_else(|e| panic!("script refused: {e:?}"));
+    if !src.contains(" mesh ") {
+        scene.solve.mesh = MeshMode::Fixed;
+        if !src.contains("overshoot") {
+            scene.solve.relaxation = SolveSettings::default_relaxation(MeshMode::Fixed);
+        }
+    }
+    scene
 }
 
 /// The text of a benchmark scene in `benches/scenes/`.
