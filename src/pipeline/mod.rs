@@ -45,7 +45,11 @@ pub enum Stopped<E = Infallible> {
 
 /// A finished run: the solution and its final image.
 pub struct Rendered {
+    /// On the display mesh ([`Pipeline::mesh`]).
     pub solution: Solution,
+    /// The mesh the solver ended on: with `mesh adaptive` its own (pieces of the scene's
+    /// surfaces, `Mesh::from_plan`); `None` with `mesh fixed`, where it is the display mesh.
+    pub solver_mesh: Option<Mesh>,
     pub image: Image,
     /// Seconds spent on images besides the frames: the frames' view plan and the final
     /// image.
@@ -95,7 +99,7 @@ impl<'s> Pipeline<'s> {
 
     /// Solves, without frames or images (`gnrad solve`).
     pub fn solve(&self, watch: &mut dyn Watch, cancel: &Cancel) -> Result<Solution, Stopped> {
-        let solution = self.run_solver(&mut Watching { watch, frames: None }, cancel);
+        let (_, solution) = self.run_solver(&mut Watching { watch, frames: None }, cancel);
         watch.solved(&solution.stats);
         ended(&solution.stats)?;
         Ok(solution)
@@ -122,7 +126,7 @@ impl<'s> Pipeline<'s> {
         let frames = (self.config.snapshot_every > 0).then(|| Frames::new(&renderer, None));
         let plan_seconds = start.elapsed().as_secs_f64();
         let mut frame_error = None;
-        let solution = match &frames {
+        let (solver_mesh, solution) = match &frames {
             Some(frames) => {
                 let sink = |shots: u64, image: Image| {
                     if let Err(e) = sink(shots, image) {
@@ -147,7 +151,7 @@ impl<'s> Pipeline<'s> {
             None => renderer.render(&solution.receiver_radiosity, None),
         };
         let render_seconds = plan_seconds + start.elapsed().as_secs_f64();
-        Ok(Rendered { solution, image, render_seconds })
+        Ok(Rendered { solution, solver_mesh, image, render_seconds })
     }
 
     /// The solution as patch JSON (`docs/patches-json.md`).
@@ -161,16 +165,17 @@ impl<'s> Pipeline<'s> {
         Product { scene: self.scene, mesh: &self.mesh, solution: &rendered.solution, image: &rendered.image }
     }
 
-    /// Solves, returning the solution on the display mesh.
-    fn run_solver(&self, observer: &mut dyn Observer, cancel: &Cancel) -> Solution {
+    /// Solves, returning the solver's own mesh (with `mesh adaptive`) and the solution
+    /// on the display mesh.
+    fn run_solver(&self, observer: &mut dyn Observer, cancel: &Cancel) -> (Option<Mesh>, Solution) {
         let Some(plan) = &self.plan else {
-            return Solver::new(self.scene, &self.mesh).run(&self.config, observer, cancel);
+            return (None, Solver::new(self.scene, &self.mesh).run(&self.config, observer, cancel));
         };
         let settings = &self.scene.solve;
         let refinement = Refinement { tolerance: settings.tolerance, budget: settings.budget };
         let (mesh, solution) = solve_adaptive(self.scene, plan.clone(), refinement, &self.config, observer, cancel);
         let (radiosity, receiver_radiosity) = resample(&mesh, &solution.receiver_radiosity, &self.mesh);
-        Solution { radiosity, receiver_radiosity, stats: solution.stats }
+        (Some(mesh), Solution { radiosity, receiver_radiosity, stats: solution.stats })
     }
 }
 
