@@ -29,7 +29,7 @@ use glam::DVec3;
 use gnrad::mesh::{Mesh, Plan};
 use gnrad::pipeline::{displayed_radiosity, with_frame_thread, FrameObserver};
 use gnrad::render::{encode_png, encode_png_fast, Backlog, Frames, Image, Renderer};
-use gnrad::scene::{Limits, Scene};
+use gnrad::scene::{Limits, Scene, SolveSettings};
 use gnrad::solve::{Cancel, Observer, Progress, Refinement, Solution, SolveConfig, Solver};
 
 const SCENES: &str = "benches/scenes";
@@ -766,12 +766,19 @@ fn bench() {
 /// Solves `scene` adaptively (`mesh adaptive`) `runs` times; keeps the fastest.
 fn solve_adaptive(scene: &Scene, runs: usize) -> Run {
     let config = SolveConfig::from_scene(scene);
-    let tolerance = std::env::var("GNRAD_TOLERANCE").ok().and_then(|t| t.parse().ok()).unwrap_or(0.05);
+    let tolerance =
+        std::env::var("GNRAD_TOLERANCE").ok().and_then(|t| t.parse().ok()).unwrap_or(SolveSettings::DEFAULT_TOLERANCE);
     let refinement = Refinement { tolerance, budget: 2_000_000 };
     let mut best: Option<(Mesh, Solution)> = None;
+    let mut start = Plan::automatic(scene);
+    if let Some(level) = std::env::var("GNRAD_UNIFORM").ok().and_then(|l| l.parse::<u8>().ok()) {
+        for sp in start.surfaces.iter_mut().filter(|sp| sp.has_elements) {
+            sp.levels.iter_mut().for_each(|l| *l = level);
+        }
+    }
     for _ in 0..runs.max(1) {
         let (mesh, s) =
-            gnrad::solve::solve_adaptive(scene, Plan::automatic(scene), refinement, &config, &mut (), &Cancel::new());
+            gnrad::solve::solve_adaptive(scene, start.clone(), refinement, &config, &mut (), &Cancel::new());
         if best.as_ref().is_none_or(|b| s.stats.seconds < b.1.stats.seconds) {
             best = Some((mesh, s));
         }

@@ -62,8 +62,8 @@ fn defaults_are_as_documented() {
     assert_eq!(s.solve.threshold, 0.1);
     assert_eq!(s.solve.max_shots, None);
     assert_eq!(s.solve.shadow_rays, 4);
-    assert_eq!((s.solve.mesh, s.solve.tolerance, s.solve.budget), (MeshMode::Adaptive, 0.05, 2_000_000));
-    assert_eq!(SolveSettings::DEFAULT_TOLERANCE, 0.05);
+    assert_eq!((s.solve.mesh, s.solve.tolerance, s.solve.budget), (MeshMode::Adaptive, 0.5, 2_000_000));
+    assert_eq!(SolveSettings::DEFAULT_TOLERANCE, 0.5);
     assert_eq!(Limits::default().max_elements, 2_000_000);
 }
 

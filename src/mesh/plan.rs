@@ -25,6 +25,10 @@ pub const MAX_LEVEL: u8 = 3;
 const ELEMENTS_ACROSS_SCENE: f64 = 16.0;
 /// Base elements per patch side in an automatic plan.
 const ELEMENTS_PER_PATCH: f64 = 4.0;
+/// Where a surface faces another across a narrow gap (the slot between two blocks), its
+/// elements start no wider than this times the gap: the light between them changes over
+/// the gap's width.
+const ELEMENTS_PER_GAP: f64 = 1.0;
 
 /// One surface's plan.
 #[derive(Clone, Debug, PartialEq)]
@@ -109,7 +113,68 @@ impl Plan {
                 SurfacePlan::uniform(patches, elements, true)
             })
             .collect();
-        Plan { surfaces }
+        let mut plan = Plan { surfaces };
+        plan.refine_gaps(scene);
+        plan
+    }
+
+    /// Refines the patches that face another surface across a gap narrower than their
+    /// elements (`ELEMENTS_PER_GAP`), before any light is known.
+    fn refine_gaps(&mut self, scene: &Scene) {
+        let shapes: Vec<Option<Parallelogram>> =
+            scene.surfaces.iter().map(|s| Parallelogram::new(s.corners[0], s.corners[1], s.corners[2])).collect();
+        let mut wanted_levels: Vec<Vec<u8>> = self.surfaces.iter().map(|sp| vec![0; sp.patch_count()]).collect();
+        for (a, sp) in self.surfaces.iter().enumerate() {
+            let Some(pa) = &shapes[a] else { continue };
+            if !sp.has_elements {
+                continue;
+            }
+            let [pu, pv] = sp.patches;
+            let size = [
+                pa.edge_s.length() / f64::from(pu * sp.elements[0]),
+                pa.edge_t.length() / f64::from(pv * sp.elements[1]),
+            ];
+            let element = size[0].max(size[1]);
+            for (b, pb) in shapes.iter().enumerate() {
+                let Some(pb) = pb else { continue };
+                let gap = pa.distance(pb.origin);
+                // Facing: nearly opposite normals, each in front of the other, not touching.
+                if b == a || pa.normal.dot(pb.normal) > -0.9 || gap <= 1e-6 * element || pb.distance(pa.origin) <= 0.0 {
+                    continue;
+                }
+                let level = (element / (ELEMENTS_PER_GAP * gap)).log2().ceil();
+                if level < 1.0 {
+                    continue;
+                }
+                let level = (level as u8).min(MAX_LEVEL);
+                // B's footprint on A's plane, grown by the gap, in A's (s, t).
+                let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+                for c in pb.corners() {
+                    let (s, t) = pa.coords(c);
+                    (lo, hi) = ((lo.0.min(s), lo.1.min(t)), (hi.0.max(s), hi.1.max(t)));
+                }
+                let grow = (gap / pa.edge_s.length(), gap / pa.edge_t.length());
+                for j in 0..pv {
+                    for i in 0..pu {
+                        let (s0, s1) = (f64::from(i) / f64::from(pu), f64::from(i + 1) / f64::from(pu));
+                        let (t0, t1) = (f64::from(j) / f64::from(pv), f64::from(j + 1) / f64::from(pv));
+                        if s1 > lo.0 - grow.0 && s0 < hi.0 + grow.0 && t1 > lo.1 - grow.1 && t0 < hi.1 + grow.1 {
+                            let w = &mut wanted_levels[a][(j * pu + i) as usize];
+                            *w = (*w).max(level);
+                        }
+                    }
+                }
+            }
+        }
+        for level in 1..=MAX_LEVEL {
+            let wanted: Vec<(usize, usize)> = wanted_levels
+                .iter()
+                .enumerate()
+                .flat_map(|(s, w)| w.iter().enumerate().filter(move |(_, &l)| l >= level).map(move |(k, _)| (s, k)))
+                .filter(|&(s, k)| self.surfaces[s].levels[k] < level)
+                .collect();
+            self.refine(&wanted, u64::MAX);
+        }
     }
 
     pub fn element_count(&self) -> u64 {

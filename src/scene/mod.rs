@@ -195,7 +195,7 @@ pub struct SolveSettings {
 impl SolveSettings {
     pub const DEFAULT_RELAXATION: f64 = 1.0;
     pub const ADAPTIVE_RELAXATION: f64 = 1.2;
-    pub const DEFAULT_TOLERANCE: f64 = 0.05;
+    pub const DEFAULT_TOLERANCE: f64 = 0.5;
 
     /// The relaxation without `overshoot`: the solver's 1.2 with its own mesh, classic
     /// progressive refinement with the user's.

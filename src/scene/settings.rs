@@ -75,7 +75,7 @@ fn mesh_settings(r: &RenderDecl, max_elements: u64, errors: &mut Vec<Diagnostic>
                     t.span,
                     format!("tolerance is a fraction of the scene's mean radiosity, in (0, 1]; found {}", t.value),
                 )
-                .with_help("elements are refined where neighbours differ by more than this; the default is 0.05"),
+                .with_help("elements are refined where their light bends by more than this share of their surface's mean; the default is 0.5"),
             );
         }
     }

@@ -65,7 +65,11 @@ impl Run<'_> {
         cancel: &Cancel,
     ) -> (Option<Mesh>, Solution) {
         loop {
-            let pause = PAUSES.get(round).copied().filter(|&p| p > self.config.settings.threshold);
+            let pauses: Vec<f64> = std::env::var("GNRAD_PAUSES")
+                .ok()
+                .map(|p| p.split(',').filter_map(|x| x.parse().ok()).collect())
+                .unwrap_or(PAUSES.to_vec());
+            let pause = pauses.get(round).copied().filter(|&p| p > self.config.settings.threshold);
             if let Some(stop) = solver.run_until(self.config, observer, cancel, self.start, pause) {
                 return (None, solver.finish(self.start, stop));
             }
@@ -95,6 +99,10 @@ impl Run<'_> {
     }
 }
 
+/// Surfaces darker than this share of the scene's mean radiosity are refined as if they
+/// were this bright (their light matters less, to the image and to the others).
+const DARK: f64 = 0.1;
+
 /// The plan patches (surface, row-major patch) to refine, worst first: those holding an
 /// element whose light bends across it (its neighbours' mean on either side, less its
 /// own, doubled) by more than `tolerance` times the scene's mean radiosity (the mean of
@@ -114,12 +122,17 @@ fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)
     if area <= 0.0 || sum <= 0.0 {
         return Vec::new();
     }
-    let limit = tolerance * sum / area;
+    let scene_mean = sum / area;
     let mut wanted = Vec::new();
     for (s, sp) in plan.surfaces.iter().enumerate() {
         if !sp.has_elements {
             continue;
         }
+        let (weighted, cells) = field.cells(s).fold((0.0, 0.0), |(w, n), c| {
+            let a = (c.size * c.size) as f64;
+            (w + light(values[c.receiver]) * a, n + a)
+        });
+        let limit = tolerance * (weighted / cells).max(DARK * scene_mean);
         let [cx, cy] = field.lattice(s);
         let per = sp.elements.map(|e| u64::from(e) << MAX_LEVEL);
         let mut worst = vec![0.0f64; sp.patch_count()];

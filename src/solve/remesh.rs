@@ -53,10 +53,15 @@ impl Solver<'_> {
         if !refined_patches.is_empty() {
             new.receiver_radiosity = Channels::zeros(mesh.receiver_count());
             new.only = Some(refined_piece);
+            let mut n = 0;
             for from in 0..mesh.patch_count() {
                 if patch_has_light(mesh, from, &shot) {
+                    n += 1;
                     new.receiver_updates += new.regather(from, &shot);
                 }
+            }
+            if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
+                eprintln!("  regathered from {n} patches");
             }
             new.only = None;
         }

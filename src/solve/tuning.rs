@@ -42,4 +42,4 @@ pub(super) const COARSE_NEAR: f64 = 0.5;
 /// ... if those patches are at least this share of their surface (else they cost as much and move its mean little): `cargo bench --bench gems -- layouts`.
 pub(super) const COARSE_NEAR_SHARE: f64 = 0.25;
 /// Unshot fractions at which an adaptive solve pauses to refine its mesh (early: shadows and the slot's light are placed; later: finer indirect light) : `cargo bench --bench gems -- written`.
-pub(super) const PAUSES: [f64; 3] = [0.3, 0.1, 0.03];
+pub(super) const PAUSES: [f64; 1] = [0.6];
