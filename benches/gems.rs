@@ -104,8 +104,11 @@ struct Run {
     means: Vec<(String, f64)>,
 }
 
-/// Solves `scene` `runs` times; keeps the fastest.
+/// Solves `scene` `runs` times; keeps the fastest. With GNRAD_ADAPTIVE set, adaptively.
 fn solve(scene: &Scene, runs: usize) -> Run {
+    if std::env::var_os("GNRAD_ADAPTIVE").is_some() {
+        return solve_adaptive(scene, runs);
+    }
     let mesh = Mesh::new(scene);
     let config = SolveConfig::from_scene(scene);
     let mut best: Option<Solution> = None;

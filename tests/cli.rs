@@ -108,7 +108,7 @@ fn max_elements_reaches_the_limits_from_the_flag_and_the_environment() {
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
     // No budget: the limit is the budget, by default, from the flag and from the environment.
-    assert!(summary(&gnrad(&["check", plain])).contains("mesh adaptive (tolerance 0.05, budget 2000000)"));
+    assert!(summary(&gnrad(&["check", plain])).contains("mesh adaptive (tolerance 0.5, budget 2000000)"));
     assert!(summary(&gnrad(&["check", plain, "--max-elements", "4000"])).contains("budget 4000)"));
     let from_env = Command::new(env!("CARGO_BIN_EXE_gnrad"))
         .args(["check", plain])

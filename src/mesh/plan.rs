@@ -13,7 +13,7 @@
 use glam::DVec3;
 
 use super::{Mesh, Piece, SurfaceMesh};
-use crate::geom::Parallelogram;
+use crate::geom::{Bvh, Parallelogram};
 use crate::scene::Scene;
 
 /// Finest refinement level: a patch's elements are split at most this many times each
@@ -94,7 +94,29 @@ impl Plan {
     /// `subdivide`. An emitter that reflects nothing gets patches of one element's size
     /// and no elements: it only shoots, and its patches sample its visibility.
     pub fn automatic(scene: &Scene) -> Plan {
-        let element = scene_size(scene) / ELEMENTS_ACROSS_SCENE;
+        Plan::automatic_within(scene, scene.solve.budget)
+    }
+
+    /// As [`Plan::automatic`], the gap refinement within `budget` elements.
+    pub fn automatic_within(scene: &Scene, budget: u64) -> Plan {
+        let mut element = scene_size(scene) / ELEMENTS_ACROSS_SCENE;
+        // A scene of many large surfaces starts coarser, so its plan fits the budget (the
+        // user's own `elements` stay as given: the patch limit bounds them).
+        let mut plan = Plan::with_element_size(scene, element);
+        for _ in 0..8 {
+            let count = plan.element_count();
+            if count <= budget {
+                break;
+            }
+            element *= (count as f64 / budget.max(1) as f64).sqrt().max(1.5);
+            plan = Plan::with_element_size(scene, element);
+        }
+        plan.refine_gaps(scene, budget);
+        plan
+    }
+
+    /// The starting plan with base elements of about `element`.
+    fn with_element_size(scene: &Scene, element: f64) -> Plan {
         let surfaces = scene
             .surfaces
             .iter()
@@ -113,19 +135,22 @@ impl Plan {
                 SurfacePlan::uniform(patches, elements, true)
             })
             .collect();
-        let mut plan = Plan { surfaces };
-        plan.refine_gaps(scene);
-        plan
+        Plan { surfaces }
     }
 
     /// Refines the patches that face another surface across a gap narrower than their
     /// elements (`ELEMENTS_PER_GAP`), before any light is known.
-    fn refine_gaps(&mut self, scene: &Scene) {
-        let shapes: Vec<Option<Parallelogram>> =
-            scene.surfaces.iter().map(|s| Parallelogram::new(s.corners[0], s.corners[1], s.corners[2])).collect();
+    fn refine_gaps(&mut self, scene: &Scene, budget: u64) {
+        let shapes: Vec<(usize, Parallelogram)> = scene
+            .surfaces
+            .iter()
+            .enumerate()
+            .filter_map(|(k, s)| Some((k, Parallelogram::new(s.corners[0], s.corners[1], s.corners[2])?)))
+            .collect();
+        let bvh = Bvh::new(shapes.iter().map(|(_, p)| *p).collect());
         let mut wanted_levels: Vec<Vec<u8>> = self.surfaces.iter().map(|sp| vec![0; sp.patch_count()]).collect();
-        for (a, sp) in self.surfaces.iter().enumerate() {
-            let Some(pa) = &shapes[a] else { continue };
+        for &(a, pa) in &shapes {
+            let sp = &self.surfaces[a];
             if !sp.has_elements {
                 continue;
             }
@@ -135,8 +160,10 @@ impl Plan {
                 pa.edge_t.length() / f64::from(pv * sp.elements[1]),
             ];
             let element = size[0].max(size[1]);
-            for (b, pb) in shapes.iter().enumerate() {
-                let Some(pb) = pb else { continue };
+            // Only surfaces nearer than an element can make a gap narrower than one.
+            let mut near = Vec::new();
+            bvh.overlapping(&pa.aabb().padded(element), |k| near.push(k));
+            for (b, pb) in near.into_iter().map(|k| shapes[k]) {
                 let gap = pa.distance(pb.origin);
                 // Facing: nearly opposite normals, each in front of the other, not touching.
                 if b == a || pa.normal.dot(pb.normal) > -0.9 || gap <= 1e-6 * element || pb.distance(pa.origin) <= 0.0 {
@@ -173,7 +200,7 @@ impl Plan {
                 .flat_map(|(s, w)| w.iter().enumerate().filter(move |(_, &l)| l >= level).map(move |(k, _)| (s, k)))
                 .filter(|&(s, k)| self.surfaces[s].levels[k] < level)
                 .collect();
-            self.refine(&wanted, u64::MAX);
+            self.refine(&wanted, budget);
         }
     }
 
