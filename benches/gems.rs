@@ -664,6 +664,30 @@ fn memory() {
     }
 }
 
+/// Peak memory of an adaptive solve reaching about 100k elements (run alone: the peak
+/// only grows): the 100k-e8 room's layout as the start, refined within a budget.
+fn memory_adaptive() {
+    println!("== Peak memory of an adaptive solve, about 100k elements (run alone)");
+    let before = peak_memory();
+    let scene = load("gems-room-100k-e8.gn");
+    let config = SolveConfig::from_scene(&scene);
+    let refinement = Refinement { tolerance: SolveSettings::DEFAULT_TOLERANCE, budget: 110_000 };
+    let plan = Plan::automatic_within(&scene, refinement.budget);
+    let start = plan.element_count();
+    let (mesh, solution) = gnrad::solve::solve_adaptive(&scene, plan, refinement, &config, &mut (), &Cancel::new());
+    let after = peak_memory();
+    match (before, after) {
+        (Some(b), Some(a)) => println!(
+            "memory-adaptive/gems-room-100k-e8: {start} elements at the start, {} at the end: peak grew by {:.1} MB, {:.0} bytes per element ({} shots)",
+            mesh.element_count(),
+            (a - b) as f64 / 1e6,
+            (a - b) as f64 / mesh.element_count() as f64,
+            solution.stats.shots
+        ),
+        _ => println!("memory: /proc/self/status not readable here"),
+    }
+}
+
 fn recompute_reference() {
     println!("== Recomputing the fine reference: the 100k room as given, threshold 1e-4");
     let mut scene = load("gems-room-100k.gn");
@@ -712,6 +736,10 @@ fn bench() {
     let run = |name: &str| filter.is_empty() || explicit(name);
     println!("threads: {}", rayon::current_num_threads());
     let reference = reference();
+    if explicit("memory-adaptive") {
+        memory_adaptive();
+        return;
+    }
     if explicit("memory") || filter.is_empty() {
         memory();
     }

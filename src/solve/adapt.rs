@@ -92,7 +92,6 @@ impl Run<'_> {
             if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
                 eprintln!("  remeshed at {:.3} s", self.start.elapsed().as_secs_f64());
             }
-            drop(solver);
             let (deeper, solution) = self.go(finer, plan, round, observer, cancel);
             return (Some(deeper.unwrap_or(mesh)), solution);
         }

@@ -22,65 +22,89 @@ struct Link {
     old_receiver: usize,
 }
 
-impl Solver<'_> {
+/// What a solve keeps of its old mesh while it moves: per receiver its radiosity, per
+/// element its unshot light, per patch its state.
+struct Old<'m> {
+    mesh: &'m Mesh,
+    receivers: Vec<DVec3>,
+    element_unshot: Channels,
+    radiosity: Vec<DVec3>,
+    unshot: Vec<DVec3>,
+    power: Vec<f64>,
+    relaxation: f64,
+    shots: u64,
+    receiver_updates: u64,
+}
+
+impl<'m> Solver<'m> {
     /// This solve's state moved onto `mesh`, a refinement of its own (planned) mesh: the
-    /// same plan patches, each at its level or higher.
-    pub(super) fn remesh<'n>(&self, scene: &Scene, mesh: &'n Mesh) -> Solver<'n> {
-        let old = self.mesh;
-        let old_receivers = self.receiver_radiosity();
+    /// same plan patches, each at its level or higher. The old state is dropped before
+    /// the new is built, but for what the move reads (two values a receiver), so the
+    /// peak stays near one solver's.
+    pub(super) fn remesh<'n>(self, scene: &Scene, mesh: &'n Mesh) -> Solver<'n> {
+        let old = Old {
+            mesh: self.mesh,
+            receivers: self.receiver_radiosity(),
+            element_unshot: self.element_unshot,
+            radiosity: self.radiosity,
+            unshot: self.unshot,
+            power: self.patch_power,
+            relaxation: self.relaxation,
+            shots: self.shots,
+            receiver_updates: self.receiver_updates,
+        };
         let mut new = Solver::new(scene, mesh);
-        new.relaxation = self.relaxation;
-        let start = new.receiver_radiosity.clone();
-        // Per new element: the light its parent has shot; which pieces hold refined patches.
-        let mut shot = Channels::zeros(mesh.element_count());
+        new.relaxation = old.relaxation;
+        // Each refined patch's elements start at their emission (kept), then take what
+        // they re-gather; meanwhile their unshot light holds their parent's shot light,
+        // which every patch re-gathers from.
         let mut refined_piece = vec![false; mesh.surfaces.len()];
-        let mut refined_patches = Vec::new();
-        let mut kept_patches = Vec::new();
-        for_each_patch(old, mesh, |old_patch, patch, links| {
-            let sm = &mesh.surfaces[mesh.patch_surface[patch] as usize];
-            let refined = sm.piece.level > old.surfaces[old.patch_surface[old_patch] as usize].piece.level;
+        let mut refined = Vec::new();
+        let mut kept = Vec::new();
+        for_each_patch(old.mesh, mesh, |old_patch, patch, links| {
+            let piece = mesh.patch_surface[patch] as usize;
             for link in &links {
-                let value = old_receivers[link.old_receiver] - self.element_unshot.get(link.old_element);
-                set(&mut shot, link.element, value);
+                let shot = old.receivers[link.old_receiver] - old.element_unshot.get(link.old_element);
+                set(&mut new.element_unshot, link.element, shot);
             }
-            if refined {
-                refined_piece[mesh.patch_surface[patch] as usize] = true;
-                refined_patches.push((patch, links));
+            if mesh.surfaces[piece].piece.level
+                > old.mesh.surfaces[old.mesh.patch_surface[old_patch] as usize].piece.level
+            {
+                refined_piece[piece] = true;
+                let start: Vec<DVec3> = links.iter().map(|l| new.receiver_radiosity.get(l.receiver)).collect();
+                refined.push((patch, links, start));
             } else {
-                kept_patches.push((old_patch, patch, links));
+                kept.push((old_patch, patch, links));
             }
         });
-        if !refined_patches.is_empty() {
-            new.receiver_radiosity = Channels::zeros(mesh.receiver_count());
-            new.only = Some(refined_piece);
-            let mut n = 0;
-            for from in 0..mesh.patch_count() {
-                if patch_has_light(mesh, from, &shot) {
-                    n += 1;
-                    new.receiver_updates += new.regather(from, &shot);
+        if !refined.is_empty() {
+            for (_, links, _) in &refined {
+                for link in links {
+                    set(&mut new.receiver_radiosity, link.receiver, DVec3::ZERO);
                 }
             }
-            if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
-                eprintln!("  regathered from {n} patches");
+            new.only = Some(refined_piece);
+            for from in 0..mesh.patch_count() {
+                if patch_has_light(mesh, from, &new.element_unshot) {
+                    new.receiver_updates += new.regather(from);
+                }
             }
             new.only = None;
         }
-        let gathered = std::mem::take(&mut new.receiver_radiosity);
-        new.receiver_radiosity = start;
-        for (old_patch, patch, links) in kept_patches {
+        for (old_patch, patch, links) in kept {
             for link in links {
-                set(&mut new.receiver_radiosity, link.receiver, old_receivers[link.old_receiver]);
-                set(&mut new.element_unshot, link.element, self.element_unshot.get(link.old_element));
+                set(&mut new.receiver_radiosity, link.receiver, old.receivers[link.old_receiver]);
+                set(&mut new.element_unshot, link.element, old.element_unshot.get(link.old_element));
             }
-            new.radiosity[patch] = self.radiosity[old_patch];
-            new.unshot[patch] = self.unshot[old_patch];
-            new.patch_power[patch] = self.patch_power[old_patch];
+            new.radiosity[patch] = old.radiosity[old_patch];
+            new.unshot[patch] = old.unshot[old_patch];
+            new.patch_power[patch] = old.power[old_patch];
         }
-        for (patch, links) in refined_patches {
+        for (patch, links, start) in refined {
             let (mut radiosity, mut unshot, mut size) = (DVec3::ZERO, DVec3::ZERO, 0.0);
-            for link in &links {
-                let b = new.receiver_radiosity.get(link.receiver) + gathered.get(link.receiver);
-                let u = b - shot.get(link.element);
+            for (link, start) in links.iter().zip(start) {
+                let b = start + new.receiver_radiosity.get(link.receiver);
+                let u = b - new.element_unshot.get(link.element);
                 set(&mut new.receiver_radiosity, link.receiver, b);
                 set(&mut new.element_unshot, link.element, u);
                 (radiosity, unshot, size) = (radiosity + b, unshot + u, size + u.abs().element_sum());
@@ -90,17 +114,18 @@ impl Solver<'_> {
             new.unshot[patch] = unshot / n;
             new.patch_power[patch] = size / n * mesh.patch_area[patch];
         }
-        new.shots = self.shots;
-        new.receiver_updates += self.receiver_updates;
+        new.shots = old.shots;
+        new.receiver_updates += old.receiver_updates;
         new.find_next();
         new
     }
 
-    /// Sends patch `from`'s `values` (per element) once to the receiving surfaces, as a
-    /// shot does, leaving every unshot light as it is. Returns the receivers updated.
-    pub(super) fn regather(&mut self, from: usize, values: &Channels) -> u64 {
+    /// Sends patch `from`'s element values (what `element_unshot` holds while the solve
+    /// moves: the light each has shot) once to the receiving surfaces (`self.only`): only
+    /// their receivers take the light. Returns the receivers updated.
+    fn regather(&mut self, from: usize) -> u64 {
         let covers = &self.surfaces[self.mesh.patch_surface[from] as usize].covers;
-        self.shooter.prepare(self.mesh, from, covers, values, self.shadow_rays, 1.0);
+        self.shooter.prepare(self.mesh, from, covers, &self.element_unshot, self.shadow_rays, 1.0);
         self.shooter.near = NEAR;
         self.receive(from, false)
     }

@@ -228,7 +228,9 @@ impl Rect {
 /// surface).
 pub(super) struct Shot<'a> {
     pub(super) prep: ReceivingContext<'a>,
-    pub(super) gather: GatherContext<'a>,
+    /// Into the receiving surfaces' elements and patches; `None` while new elements
+    /// re-gather (only their receivers take the light).
+    pub(super) gather: Option<GatherContext<'a>>,
     pub(super) fine: Pass<'a>,
     pub(super) coarse: Option<Pass<'a>>,
 }
@@ -328,7 +330,9 @@ fn receive_surface(shot: &Shot, rec: &Receiving, s: usize, out: ShotSlices) {
         coarse: coarse.as_ref().map(|(_, slices)| slices.increments()),
         fine_patches: near,
     };
-    gather_surface(&shot.gather, s, &d, patches);
+    if let Some(gather) = &shot.gather {
+        gather_surface(gather, s, &d, patches);
+    }
 }
 
 /// Runs `op` on every band, splitting the bands between threads (rayon) down to about

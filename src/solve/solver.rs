@@ -65,7 +65,8 @@ pub struct Solver<'m> {
     pub(super) shooter: Shooter,
     /// Per surface, for the current shot.
     pub(super) receiving: Vec<Receiving>,
-    /// The surfaces that receive shots (`None`: all): set while new elements re-gather.
+    /// While new elements re-gather: the surfaces that receive (the others are left
+    /// out), and only their receivers take the light (`Solver::remesh`).
     pub(super) only: Option<Vec<bool>>,
     /// Total unshot power and the patch with the most, kept current.
     pub(super) next: (f64, Option<usize>),
@@ -280,12 +281,12 @@ impl<'m> Solver<'m> {
         };
         let shot = Shot {
             prep,
-            gather: GatherContext {
+            gather: self.only.is_none().then_some(GatherContext {
                 mesh,
                 coarse: coarse.then_some(&self.coarse_surfaces[..]),
                 surfaces: &self.surfaces,
                 kernel: self.kernel,
-            },
+            }),
             fine: Pass { ctx: fine, bands: &self.bands },
             coarse: coarse.then(|| Pass {
                 ctx: ShotContext { receivers: &self.coarse_surfaces, coarse: true, ..fine },
