@@ -133,7 +133,7 @@ components:
           type: string
     Links:
       type: object
-      required: [self, events, cancel, latest_frame, image_png, image_ppm, patches]
+      required: [self, events, cancel, latest_frame, image_png, image_ppm, patches, mesh_png]
       properties:
         self:
           type: string
@@ -151,6 +151,9 @@ components:
           type: string
           nullable: true
         patches:
+          type: string
+          nullable: true
+        mesh_png:
           type: string
           nullable: true
     JobError:
@@ -672,6 +675,32 @@ paths:
                       type: object
                   stats:
                     type: object
+        "401":
+          $ref: "#/components/responses/Problem"
+        "404":
+          $ref: "#/components/responses/Problem"
+        "409":
+          $ref: "#/components/responses/Problem"
+  /v1/jobs/{id}/mesh.png:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      operationId: getMeshPng
+      summary: The finished image with the edges of the solver's mesh drawn over it, PNG.
+      description: >-
+        The final image with a wireframe of the mesh the solver ended on: the edges of its
+        receiving elements, and more strongly those of its shooting patches (with `mesh fixed`,
+        the script's own patches and elements).
+      security:
+        - bearer: []
+      responses:
+        "200":
+          description: The overlay image, the size of the final image.
+          content:
+            image/png:
+              schema:
+                type: string
+                format: binary
         "401":
           $ref: "#/components/responses/Problem"
         "404":

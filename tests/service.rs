@@ -76,6 +76,30 @@ async fn cornell_job_runs_to_success_with_frames_and_images() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_finished_job_serves_its_mesh_overlay_as_a_png_the_size_of_its_image() {
+    let server = Server::start(config()).await;
+    let job: Value = post_script(&server, &small_cornell(6, 0)).await.json().await;
+    let id = job["id"].as_str().unwrap();
+    assert_eq!(job["links"]["mesh_png"], Value::Null, "no overlay before the job has succeeded");
+    let done = wait_for(&server, id, Duration::from_secs(120), finished).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    let link = done["links"]["mesh_png"].as_str().unwrap();
+    assert_eq!(link, format!("/v1/jobs/{id}/mesh.png"));
+    let r = server.get(link).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.header("content-type"), Some("image/png"));
+    let overlay = gnrad::render::decode_png(&r.bytes().await.unwrap()).unwrap();
+    let image = server.get(done["links"]["image_png"].as_str().unwrap()).send().await.unwrap();
+    let image = gnrad::render::decode_png(&image.bytes().await.unwrap()).unwrap();
+    assert_eq!((overlay.width, overlay.height), (image.width, image.height));
+    // The lines change some pixels, not all.
+    let changed = overlay.pixels.iter().zip(&image.pixels).filter(|(a, b)| a != b).count();
+    println!("cornell (walls 6) mesh.png: {changed} of {} pixels on lines", overlay.pixels.len());
+    assert!(changed > 1000 && changed < overlay.pixels.len() / 2, "{changed} pixels changed");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_input_gets_the_right_problem() {
     let server = Server::start(Config { max_body: 4096, ..config() }).await;
 

@@ -1,5 +1,6 @@
 // One job's view: status, progress bar, convergence plot, frames with a slider, the
-// final image and its downloads, and a cancel button. Follows the job's event stream
+// final image (or, with the Mesh toggle, the final image with the solver's mesh drawn
+// over it) and its downloads, and a cancel button. Follows the job's event stream
 // (status, progress, frame), or polls it with If-None-Match when the stream fails.
 
 import * as api from './api.js';
@@ -88,6 +89,7 @@ export class JobView {
     this.frames = []; // shots of the stored frames, ascending
     this.follow = true;
     this.position = null; // what the image shows: {shot} or {final: true}
+    this.showMesh = false; // the final image with the solver's mesh over it (mesh.png)
     this.blobs = new Map(); // key -> object URL, oldest first
     this.wanted = null;
     this.loading = false;
@@ -110,7 +112,8 @@ export class JobView {
       this.renderFrames();
     });
     this.$.cancel.addEventListener('click', () => this.cancel());
-    for (const role of ['dl-png', 'dl-ppm', 'dl-patches']) {
+    this.$.mesh.addEventListener('click', () => this.toggleMesh());
+    for (const role of ['dl-png', 'dl-ppm', 'dl-patches', 'dl-mesh']) {
       this.$[role].addEventListener('click', (e) => this.download(e, this.$[role]));
     }
     new ResizeObserver(() => this.renderPlot()).observe(this.$.plot);
@@ -135,9 +138,11 @@ export class JobView {
     this.follow = true;
     this.position = null;
     this.wanted = null;
+    this.showMesh = false;
     this.frames = job ? job.frames.map((f) => f.shot) : [];
     this.$.image.hidden = true;
     this.$.image.removeAttribute('src');
+    delete this.$.image.dataset.source;
     this.root.dataset.final = 'false';
     if (job) {
       this.history.addJob(job);
@@ -281,6 +286,15 @@ export class JobView {
 
   // ---- images ------------------------------------------------------------------
 
+  /** Shows the final image with the solver's mesh over it, or without. */
+  toggleMesh() {
+    this.showMesh = !this.showMesh;
+    // The overlay is of the final image: turning it on goes there.
+    if (this.showMesh) this.follow = true;
+    if (this.showMesh || (this.position && this.position.final)) this.want({ final: true });
+    this.renderFrames();
+  }
+
   /** Shows a frame or the final image, fetching it (with the token) if need be. */
   want(position) {
     if (!position) return;
@@ -295,8 +309,10 @@ export class JobView {
       while (this.wanted && this.job) {
         const position = this.wanted;
         this.wanted = null;
-        const key = position.final ? 'final' : `frame-${position.shot}`;
-        const path = position.final ? this.job.links.image_png : `${this.job.links.self}/frames/${position.shot}.png`;
+        const mesh = Boolean(position.final && this.showMesh);
+        const key = mesh ? 'mesh' : position.final ? 'final' : `frame-${position.shot}`;
+        const links = this.job.links;
+        const path = mesh ? links.mesh_png : position.final ? links.image_png : `${links.self}/frames/${position.shot}.png`;
         if (!path) continue;
         const id = this.job.id;
         let url = this.blobs.get(key);
@@ -308,6 +324,12 @@ export class JobView {
             if (e.status === 404 && !position.final) {
               // Thinned out by the server: forget it.
               this.frames = this.frames.filter((s) => s !== position.shot);
+              this.renderFrames();
+            } else if (mesh && this.job && this.job.id === id) {
+              // No overlay for this job: show the image.
+              this.showMesh = false;
+              this.toast('This job has no mesh overlay.', 'error');
+              this.wanted = this.wanted || position;
               this.renderFrames();
             }
             continue;
@@ -331,9 +353,11 @@ export class JobView {
         }
         if (!this.job || this.job.id !== id) continue;
         this.$.image.src = url;
+        this.$.image.dataset.source = path;
         this.$.image.hidden = false;
-        this.position = position;
+        this.position = { ...position, mesh };
         this.root.dataset.final = position.final ? 'true' : 'false';
+        this.root.dataset.mesh = mesh ? 'true' : 'false';
         this.renderFrames();
         this.renderPlaceholder();
       }
@@ -494,10 +518,13 @@ export class JobView {
     caption.hidden = !shown || this.$.image.hidden;
     if (shown) {
       caption.textContent = shown.final
-        ? `final · ${fmtInt.format(this.job ? this.job.progress.shots : 0)} shots`
+        ? `final · ${fmtInt.format(this.job ? this.job.progress.shots : 0)} shots${shown.mesh ? ' · mesh' : ''}`
         : `frame · shot ${fmtInt.format(shown.shot)}`;
       caption.dataset.kind = shown.final ? 'final' : 'frame';
     }
+    const toggle = this.$.mesh;
+    toggle.hidden = !(this.job && this.job.status === 'succeeded' && this.job.links.mesh_png);
+    toggle.setAttribute('aria-pressed', String(this.showMesh));
   }
 
   renderPlaceholder() {
@@ -552,6 +579,7 @@ export class JobView {
     set('dl-png', links.image_png, `${name}.png`);
     set('dl-ppm', links.image_ppm, `${name}.ppm`);
     set('dl-patches', links.patches, `${name}.patches.json`);
+    set('dl-mesh', links.mesh_png, `${name}.mesh.png`);
   }
 
   renderPlot() {

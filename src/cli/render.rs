@@ -1,5 +1,6 @@
 //! `gnrad render FILE`: solve a scene, write its camera's image (or another of a run's
-//! outputs, picked by the output file's extension) and, with the camera's `iteration N`,
+//! outputs, picked by the output file's extension), with `--mesh` the image with the
+//! solver's mesh drawn over it, and, with the camera's `iteration N`,
 //! an intermediate frame every N shots (named by `render::frame_name`; with
 //! `--skip-frames`, those that would slow the solve by more than 2% are skipped).
 
@@ -15,7 +16,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use super::{with_scene, LimitArgs};
 use crate::export::Output;
 use crate::pipeline::{Pipeline, Watch};
-use crate::render::{frame_name, write_frame, Backlog, Format, Image};
+use crate::render::{encode_png, frame_name, write_frame, write_ppm, Backlog, Format, Image, ImageError};
 use crate::scene::SolveSettings;
 use crate::solve::{Cancel, Progress, SolveStats};
 
@@ -28,6 +29,10 @@ pub struct RenderArgs {
     /// camera's `output` label, in the current directory.
     #[arg(short, long, value_name = "OUT.png|OUT.ppm|...")]
     pub output: Option<PathBuf>,
+    /// Also write the final image with the solver's mesh drawn over it (the edges of its
+    /// elements, and more strongly of its shooting patches), as PNG or PPM.
+    #[arg(long, value_name = "OUT.png|OUT.ppm")]
+    pub mesh: Option<PathBuf>,
     /// Where intermediate frames go (created if missing). Default: next to the output.
     #[arg(long, value_name = "DIR")]
     pub frames: Option<PathBuf>,
@@ -65,6 +70,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
         if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
             anyhow::ensure!(dir.is_dir(), "cannot write {}: {} is not a directory", output.display(), dir.display());
         }
+        let mesh = args.mesh.as_deref().map(mesh_output).transpose()?;
         let want_frames = scene.camera.iteration > 0;
         if want_frames && args.frames.is_some() {
             std::fs::create_dir_all(&frames_dir).with_context(|| format!("cannot create {}", frames_dir.display()))?;
@@ -87,6 +93,13 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
             let bytes = (kind.encode)(&pipeline.product(&rendered))
                 .with_context(|| format!("cannot write {}", output.display()))?;
             write_bytes(&output, &bytes)?;
+            let mut wrote = output.display().to_string();
+            if let Some((path, format)) = &mesh {
+                let bytes = image_bytes(&pipeline.product(&rendered).mesh_overlay(), *format)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                write_bytes(path, &bytes)?;
+                wrote = format!("{wrote} and {}", path.display());
+            }
             let st = &rendered.solution.stats;
             let frames = if want_frames {
                 let dir = if frames_dir.as_os_str().is_empty() { Path::new(".") } else { &frames_dir };
@@ -96,12 +109,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
             };
             println!(
                 "shots {} ({:?}), unshot fraction {:.5}, solve {:.2} s, render {:.2} s: wrote {}{frames}",
-                st.shots,
-                st.stop,
-                st.unshot_fraction,
-                st.seconds,
-                rendered.render_seconds,
-                output.display()
+                st.shots, st.stop, st.unshot_fraction, st.seconds, rendered.render_seconds, wrote
             );
             Ok(ExitCode::SUCCESS)
         })
@@ -114,10 +122,34 @@ fn write_frame_file(path: &Path, image: &Image, format: Format) -> anyhow::Resul
     write_frame(image, format, BufWriter::new(file)).with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// The overlay's file and format, checked before the solve: a `.png` or `.ppm` name in a
+/// directory that exists.
+fn mesh_output(path: &Path) -> anyhow::Result<(PathBuf, Format)> {
+    let name =
+        path.file_name().and_then(|n| n.to_str()).with_context(|| format!("{} is not a file name", path.display()))?;
+    let format = Format::from_name(name).with_context(|| format!("--mesh {}", path.display()))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        anyhow::ensure!(dir.is_dir(), "cannot write {}: {} is not a directory", path.display(), dir.display());
+    }
+    Ok((path.to_path_buf(), format))
+}
+
 /// Writes `bytes` to `path`.
 fn write_bytes(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let mut file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     file.write_all(bytes).and_then(|()| file.flush()).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// A final image's bytes in `format`.
+fn image_bytes(image: &Image, format: Format) -> Result<Vec<u8>, ImageError> {
+    match format {
+        Format::Png => encode_png(image),
+        Format::Ppm => {
+            let mut bytes = Vec::new();
+            write_ppm(image, &mut bytes)?;
+            Ok(bytes)
+        }
+    }
 }
 
 /// Solve progress on stderr: a bar when stderr is a terminal, else a line a second.

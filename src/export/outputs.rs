@@ -1,16 +1,20 @@
-//! A finished run's outputs, in one table: [`OUTPUTS`]. Each entry names its file
-//! (`image.png`), its media type, the field of the job JSON's `links` that points to it,
-//! and the function that makes its bytes from the run's [`Product`].
+//! A finished run's outputs, in one table: [`OUTPUTS`] (the image as PNG and PPM, the
+//! patch JSON, and `mesh.png`, the image with the solver's mesh drawn over it). Each
+//! entry names its file (`image.png`), its media type, the field of the job JSON's
+//! `links` that points to it, and the function that makes its bytes from the run's
+//! [`Product`].
 //!
 //! Everything else follows the table: the service's worker makes every output and
 //! stores it under its name, the API serves each at `/v1/jobs/{id}/NAME` and links it
-//! under its link name, and `gnrad render -o FILE` writes the output whose extension
-//! FILE has. A new output format is one entry here, plus its path and link in
-//! `api/openapi.yaml` (the contract test asks for both).
+//! under its link name, and `gnrad render -o FILE` writes the first output whose
+//! extension FILE has (`--mesh FILE` writes the overlay). A new output format is one
+//! entry here, plus its path and link in `api/openapi.yaml` (the contract test asks for
+//! both).
 
 use std::fmt;
 
 use crate::mesh::Mesh;
+use crate::render::overlay::overlay;
 use crate::render::{encode_png, write_ppm, Image, ImageError};
 use crate::scene::Scene;
 use crate::solve::Solution;
@@ -23,6 +27,15 @@ pub struct Product<'a> {
     pub solution: &'a Solution,
     /// The camera's final image.
     pub image: &'a Image,
+    /// The mesh the solver ended on (with `mesh fixed`, `mesh` itself).
+    pub solver_mesh: &'a Mesh,
+}
+
+impl Product<'_> {
+    /// The final image with the edges of the solver's elements and patches drawn over it.
+    pub fn mesh_overlay(&self) -> Image {
+        overlay(self.scene, self.solver_mesh, self.image)
+    }
 }
 
 /// One output of a finished run.
@@ -42,6 +55,7 @@ pub const OUTPUTS: &[Output] = &[
     Output { name: "image.png", media_type: "image/png", link: "image_png", encode: png },
     Output { name: "image.ppm", media_type: "image/x-portable-pixmap", link: "image_ppm", encode: ppm },
     Output { name: "patches.json", media_type: "application/json", link: "patches", encode: patches },
+    Output { name: "mesh.png", media_type: "image/png", link: "mesh_png", encode: mesh_png },
 ];
 
 fn png(product: &Product) -> Result<Vec<u8>, EncodeError> {
@@ -52,6 +66,10 @@ fn ppm(product: &Product) -> Result<Vec<u8>, EncodeError> {
     let mut out = Vec::with_capacity(product.image.pixels.len() * 3 + 20);
     write_ppm(product.image, &mut out)?;
     Ok(out)
+}
+
+fn mesh_png(product: &Product) -> Result<Vec<u8>, EncodeError> {
+    Ok(encode_png(&product.mesh_overlay())?)
 }
 
 fn patches(product: &Product) -> Result<Vec<u8>, EncodeError> {
@@ -90,13 +108,20 @@ pub struct UnknownOutput(pub String);
 impl fmt::Display for UnknownOutput {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "`{}` does not name an output type: end it in ", self.0)?;
-        for (k, output) in OUTPUTS.iter().enumerate() {
+        // Each extension once, at its first output (the one it picks).
+        let extensions: Vec<&str> = OUTPUTS
+            .iter()
+            .enumerate()
+            .filter(|(k, o)| OUTPUTS[..*k].iter().all(|p| !p.extension().eq_ignore_ascii_case(o.extension())))
+            .map(|(_, o)| o.extension())
+            .collect();
+        for (k, extension) in extensions.iter().enumerate() {
             let separator = match k {
                 0 => "",
-                k if k + 1 == OUTPUTS.len() => " or ",
+                k if k + 1 == extensions.len() => " or ",
                 _ => ", ",
             };
-            write!(f, "{separator}.{}", output.extension())?;
+            write!(f, "{separator}.{extension}")?;
         }
         Ok(())
     }
@@ -124,6 +149,8 @@ mod tests {
         assert_eq!(Output::by_extension("a.png").unwrap().name, "image.png");
         assert_eq!(Output::by_extension("dir/a.b.PPM").unwrap().name, "image.ppm");
         assert_eq!(Output::by_extension("solution.json").unwrap().name, "patches.json");
+        // Two outputs are PNGs: the extension picks the first, the image.
+        assert_eq!(Output::by_extension("a.PNG").unwrap().name, "image.png");
         for bad in ["a", "a.jpg", "png", "a.png.txt", ""] {
             assert_eq!(Output::by_extension(bad).err(), Some(UnknownOutput(bad.into())), "{bad}");
         }

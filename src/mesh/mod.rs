@@ -356,6 +356,27 @@ impl Mesh {
         (piece, (i - first[0], j - first[1]))
     }
 
+    /// The element and the patch (global indices) holding (s, t) in [0, 1]^2 of scene
+    /// surface `surface` (edges go to the last ones), in a planned mesh or an unplanned
+    /// one; `None` if the mesh does not cover that surface.
+    pub fn element_at(&self, surface: usize, s: f64, t: f64) -> Option<(usize, usize)> {
+        let (s, t) = (s.clamp(0.0, 1.0), t.clamp(0.0, 1.0));
+        let Some(plan) = &self.plan else {
+            let sm = self.surfaces.get(surface).filter(|sm| sm.piece.surface as usize == surface)?;
+            let (i, j) = sm.element_at(s, t);
+            let [m, n] = sm.elements;
+            return Some((sm.element(i, j), sm.patch(i / m, j / n)));
+        };
+        let [p, q] = *plan.patches.get(surface)?;
+        let (pi, pj) = cell_at(p, q, s, t);
+        let (piece, (li, lj)) = self.piece_patch(surface, pi, pj);
+        let sm = &self.surfaces[piece];
+        let [m, n] = sm.elements;
+        // The element within the patch, from the point's place in it.
+        let (a, b) = cell_at(m, n, s * f64::from(p) - f64::from(pi), t * f64::from(q) - f64::from(pj));
+        Some((sm.element(li * m + a, lj * n + b), sm.patch(li, lj)))
+    }
+
     pub fn patch_count(&self) -> usize {
         self.patch_center.len()
     }
@@ -516,6 +537,62 @@ mod tests {
         assert_eq!(sm.patch_at(0.0, 0.0), (0, 0));
         assert_eq!(sm.patch_at(0.3, 0.5), (1, 1));
         assert_eq!(sm.patch_at(1.0, 1.0), (3, 2));
+    }
+
+    #[test]
+    fn element_at_finds_the_element_and_patch_holding_a_point_in_plain_and_planned_meshes() {
+        // The user's mesh with `elements`: each element's centre is in that element.
+        let src = "gn_material m radiosity reflect 0.5 0.5 0.5 emission 1 1 1\n\
+                   gn_model a recsurface {{0 0 0} {2 0 0} {0.5 3 0}} subdivide 3 2 elements 2 3 material m\n\
+                   gn_model b recsurface {{0 0 1} {0 0 2} {1 0 1}} subdivide 2 2 material m\n\
+                   gn_camera c eye 0 0 5 lookat 0 0 0\ngn_render c\n";
+        let mesh = Mesh::new(&Scene::from_script(src, &Limits::default()).unwrap());
+        let mut seen = vec![false; mesh.element_count()];
+        for (s, sm) in mesh.surfaces.iter().enumerate() {
+            let (cols, rows) = sm.element_grid();
+            for j in 0..rows {
+                for i in 0..cols {
+                    let (u, v) = ((f64::from(i) + 0.5) / f64::from(cols), (f64::from(j) + 0.5) / f64::from(rows));
+                    let (element, patch) = mesh.element_at(s, u, v).unwrap();
+                    assert_eq!(element, sm.element(i, j));
+                    assert_eq!(patch, sm.patch(i / sm.elements[0], j / sm.elements[1]));
+                    seen[element] = true;
+                }
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+        assert_eq!(mesh.element_at(2, 0.5, 0.5), None);
+
+        // The solver's planned mesh, refined unevenly: the same element as the field's
+        // lookup (its receivers are element centres, receiver (i, j) of a piece being
+        // its element (i, j)).
+        let scene =
+            Scene::from_script(include_str!("../../benches/scenes/gems-room-2k.gn"), &Limits::default()).unwrap();
+        let mut plan = Plan::automatic(&scene);
+        plan.refine(&[(1, 5), (1, 5), (1, 6)], u64::MAX);
+        let mesh = Mesh::from_plan(&scene, &plan);
+        let values = vec![DVec3::ZERO; mesh.receiver_count()];
+        let field = field::Field::new(&mesh, &values).unwrap();
+        for s in 0..mesh.scene_surface_count() {
+            for b in 0..89 {
+                for a in 0..97 {
+                    let (u, v) = ((f64::from(a) + 0.31) / 97.0, (f64::from(b) + 0.63) / 89.0);
+                    let receiver = field.cell_at(s, u, v).0.receiver;
+                    let sm = mesh
+                        .surfaces
+                        .iter()
+                        .find(|sm| {
+                            (sm.first_receiver as usize..sm.first_receiver as usize + sm.receiver_count())
+                                .contains(&receiver)
+                        })
+                        .unwrap();
+                    let local = (receiver - sm.first_receiver as usize) as u32;
+                    let (i, j) = (local % sm.receiver_grid().0, local / sm.receiver_grid().0);
+                    let want = (sm.element(i, j), sm.patch(i / sm.elements[0], j / sm.elements[1]));
+                    assert_eq!(mesh.element_at(s, u, v), Some(want), "surface {s} at ({u}, {v})");
+                }
+            }
+        }
     }
 
     #[test]

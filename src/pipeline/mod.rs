@@ -162,7 +162,14 @@ impl<'s> Pipeline<'s> {
     /// A finished run's product, from which every output of
     /// [`OUTPUTS`](crate::export::OUTPUTS) is encoded.
     pub fn product<'a>(&'a self, rendered: &'a Rendered) -> Product<'a> {
-        Product { scene: self.scene, mesh: &self.mesh, solution: &rendered.solution, image: &rendered.image }
+        let solver_mesh = rendered.solver_mesh.as_ref().unwrap_or(&self.mesh);
+        Product {
+            scene: self.scene,
+            mesh: &self.mesh,
+            solution: &rendered.solution,
+            image: &rendered.image,
+            solver_mesh,
+        }
     }
 
     /// Solves, returning the solver's own mesh (with `mesh adaptive`) and the solution

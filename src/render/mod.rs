@@ -4,6 +4,9 @@
 //! interpolated vertex radiosities (Gouraud) colour the sample. Samples are averaged in linear radiosity, then mapped for display
 //! (see [`display`]).
 //!
+//! [`overlay`](mod@overlay) draws a mesh's edges over an image, from the element each
+//! pixel sees.
+//!
 //! Pure: nothing here touches files. The writers take any `impl Write`. Nothing here
 //! knows the solver: images and frames are drawn from plain radiosity slices.
 
@@ -11,6 +14,7 @@ pub mod camera;
 pub mod display;
 pub mod frame_thread;
 pub mod frames;
+pub mod overlay;
 pub mod plan;
 pub mod raster;
 pub mod shading;

@@ -236,7 +236,7 @@ mod tests {
         let base = "/v1/jobs/00000000-0000-0000-0000-000000000000";
         let links = serde_json::to_string(&JobJson::new(&record(Status::Succeeded)).links).unwrap();
         let want = format!(
-            r#"{{"self":"{base}","events":"{base}/events","cancel":"{base}/cancel","latest_frame":null,"image_png":"{base}/image.png","image_ppm":"{base}/image.ppm","patches":"{base}/patches.json"}}"#
+            r#"{{"self":"{base}","events":"{base}/events","cancel":"{base}/cancel","latest_frame":null,"image_png":"{base}/image.png","image_ppm":"{base}/image.ppm","patches":"{base}/patches.json","mesh_png":"{base}/mesh.png"}}"#
         );
         assert_eq!(links, want);
         let links = serde_json::to_value(JobJson::new(&record(Status::Running)).links).unwrap();

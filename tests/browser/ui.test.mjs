@@ -161,6 +161,36 @@ test('cornell.gn: progress, intermediate frames, the final image and its PNG', a
   assert.deepEqual(pageErrors, []);
 });
 
+test('the Mesh toggle shows the final image with the solver\'s mesh over it, and back', async () => {
+  // The Cornell job of the test before, finished in view A.
+  await page.waitForSelector('#view-a[data-status=succeeded][data-final=true]');
+  const id = await page.getAttribute('#view-a', 'data-job-id');
+  const image = '#view-a [data-role=image]';
+  const toggle = '#view-a [data-role=mesh]';
+  assert.match(await page.getAttribute(image, 'data-source'), /\/image\.png$/);
+  assert.equal(await page.getAttribute(toggle, 'aria-pressed'), 'false');
+  await page.click(toggle);
+  await page.waitForSelector(`${image}[data-source="/v1/jobs/${id}/mesh.png"]`);
+  assert.equal(await page.getAttribute(toggle, 'aria-pressed'), 'true');
+  assert.equal(await page.getAttribute('#view-a', 'data-mesh'), 'true');
+  assert.match(await page.textContent('#view-a [data-role=caption]'), /final .* mesh/);
+  assert.deepEqual(await imageSize('#view-a'), [512, 512]);
+  await page.screenshot({ path: path.join(ARTEFACTS, 'mesh.png'), fullPage: true });
+  // The overlay is a PNG of its own, not the image again.
+  const [mesh, plain] = await Promise.all(
+    ['mesh.png', 'image.png'].map(async (name) => Buffer.from(await (await fetch(`${BASE}/v1/jobs/${id}/${name}`)).arrayBuffer())),
+  );
+  assert.ok(mesh.subarray(0, 8).equals(PNG_SIGNATURE), 'mesh.png is a PNG');
+  assert.ok(!mesh.equals(plain), 'mesh.png differs from image.png');
+  fs.writeFileSync(path.join(ARTEFACTS, 'cornell-mesh.png'), mesh);
+  // Off again: the image.
+  await page.click(toggle);
+  await page.waitForSelector(`${image}[data-source="/v1/jobs/${id}/image.png"]`);
+  assert.equal(await page.getAttribute(toggle, 'aria-pressed'), 'false');
+  assert.doesNotMatch(await page.textContent('#view-a [data-role=caption]'), /mesh/);
+  assert.deepEqual(pageErrors, []);
+});
+
 test('a broken script is marked at its line and column', async () => {
   const lines = [
     'gn_material m radiosity reflect 0.5 0.5 0.5',
