@@ -344,7 +344,7 @@ def medium_script(root):
 def long_script(root):
     """A Cornell box of 8,508 patches with a threshold it does not reach in minutes."""
     text = scene(root, "cornell.gn")
-    return text.replace("set walls 16", "set walls 40").replace("threshold 0.01", "threshold 1e-12")
+    return text.replace("set walls 16", "set walls 40").replace("threshold 0.01", "threshold 1e-12 mesh fixed")
 
 
 def variable_copies_script(value_bytes):

@@ -84,8 +84,8 @@ test('cornell.gn: progress, intermediate frames, the final image and its PNG', a
   await page.waitForFunction(() => document.querySelector('#script').value.includes('output cornell.png'));
   const original = fs.readFileSync(path.join(SCENES, 'cornell.gn'), 'utf8');
   assert.equal(await page.inputValue('#script'), original);
-  // Edit the script in the editor: a frame every 200 shots.
-  const script = (await page.inputValue('#script')).replace(/^(gn_camera .*)$/m, '$1 iteration 200');
+  // Edit the script in the editor: a frame every 20 shots (the solve takes a few hundred).
+  const script = (await page.inputValue('#script')).replace(/^(gn_camera .*)$/m, '$1 iteration 20');
   assert.notEqual(script, original);
   await setScript(script);
 
@@ -142,7 +142,7 @@ test('cornell.gn: progress, intermediate frames, the final image and its PNG', a
     s.dispatchEvent(new Event('input', { bubbles: true }));
   });
   await page.waitForFunction(() =>
-    document.querySelector('#view-a [data-role=caption]').textContent.includes('shot 200'),
+    document.querySelector('#view-a [data-role=caption]').textContent.includes('shot 20'),
   );
   await page.click('#view-a [data-role=live]');
   await page.waitForSelector('#view-a[data-final=true]');
@@ -224,7 +224,7 @@ test('a long job is canceled from its view', async () => {
   const long = fs
     .readFileSync(path.join(SCENES, 'cornell.gn'), 'utf8')
     .replace('set walls 16', 'set walls 40')
-    .replace('threshold 0.01', 'threshold 0.000001');
+    .replace('threshold 0.01', 'threshold 0.000001 mesh fixed');
   await setScript(long);
   await page.click('#submit');
   await page.waitForSelector('#view-a[data-status=running]', { timeout: 60_000 });
@@ -267,7 +267,7 @@ test('without the event stream the view polls, with If-None-Match', async () => 
   const long = fs
     .readFileSync(path.join(SCENES, 'cornell.gn'), 'utf8')
     .replace('set walls 16', 'set walls 40')
-    .replace('threshold 0.01', 'threshold 0.000001');
+    .replace('threshold 0.01', 'threshold 0.000001 mesh fixed');
   await p.fill('#script', long);
   await p.click('#submit');
   await p.waitForSelector('#view-a[data-transport=polling]');

@@ -7,9 +7,10 @@ pub fn scene(name: &str) -> String {
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// A solve of a few seconds: long enough to be interrupted mid-way.
+/// A solve of a few seconds: long enough to be interrupted mid-way (on the user's mesh:
+/// the solver's own solves the Cornell box in a fraction of a second).
 pub fn long_scene() -> String {
-    scene("cornell.gn").replace("set walls 16", "set walls 24").replace("threshold 0.01", "threshold 0.004")
+    scene("cornell.gn").replace("set walls 16", "set walls 24").replace("threshold 0.01", "threshold 0.004 mesh fixed")
 }
 
 /// A solve that runs until cancelled (a fine mesh, a tiny threshold).
