@@ -31,6 +31,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         let solution = pool.install(|| pipeline.solve(&mut (), &Cancel::new())).map_err(super::stopped)?;
         let st = &solution.stats;
         println!("patches:          {}", pipeline.mesh().patch_count());
+        println!("elements solved:  {}", st.elements);
         println!("shots:            {} ({:?})", st.shots, st.stop);
         println!("unshot fraction:  {:.6}", st.unshot_fraction);
         println!("seconds:          {:.3}", st.seconds);

@@ -41,6 +41,8 @@ pub struct StatsJson {
     pub unshot_fraction: f64,
     /// The solve's wall time.
     pub seconds: f64,
+    /// Elements of the mesh the solve ended on (the solver's own with `mesh adaptive`).
+    pub elements: u64,
 }
 
 impl PatchesJson {
@@ -70,7 +72,12 @@ impl PatchesJson {
         let st = &solution.stats;
         PatchesJson {
             surfaces,
-            stats: StatsJson { shots: st.shots, unshot_fraction: st.unshot_fraction, seconds: st.seconds },
+            stats: StatsJson {
+                shots: st.shots,
+                unshot_fraction: st.unshot_fraction,
+                seconds: st.seconds,
+                elements: st.elements,
+            },
         }
     }
 }

@@ -229,8 +229,14 @@ mod tests {
         let jobs = jobs();
         let first = jobs.submit(&twopatch(), TWOPATCH.into()).unwrap();
         let second = jobs.submit(&twopatch(), TWOPATCH.into()).unwrap();
-        let stats =
-            SolveStats { shots: 7, unshot_fraction: f64::NAN, seconds: 0.1, receiver_updates: 0, stop: Stop::Diverged };
+        let stats = SolveStats {
+            shots: 7,
+            unshot_fraction: f64::NAN,
+            seconds: 0.1,
+            receiver_updates: 0,
+            elements: 1,
+            stop: Stop::Diverged,
+        };
         run_with(&jobs, jobs.claim().unwrap(), |_, _| Err(diverged(stats.divergence().unwrap())));
         let failed = jobs.get(first.id).unwrap().unwrap();
         assert_eq!(failed.status, Status::Failed);

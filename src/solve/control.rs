@@ -169,6 +169,8 @@ pub struct SolveStats {
     pub seconds: f64,
     /// Receivers updated (form factors evaluated or culled as blocked), over all shots.
     pub receiver_updates: u64,
+    /// Elements of the mesh the solve ended on (the solver's own with `mesh adaptive`).
+    pub elements: u64,
     pub stop: Stop,
 }
 

@@ -383,6 +383,7 @@ impl<'m> Solver<'m> {
             unshot_fraction: self.unshot_fraction(),
             seconds: start.elapsed().as_secs_f64(),
             receiver_updates: self.receiver_updates,
+            elements: self.mesh.element_count() as u64,
             stop,
         };
         let receiver_radiosity = receivers_with_pending(
