@@ -21,6 +21,13 @@ for scene in uniform-flat uniform-gouraud shadows-1ray shadows-4rays colour-blee
     render "$scene"
 done
 
+# The coarse room again, meshed by the solver (without `mesh fixed`), and its mesh.
+adaptive=$(mktemp -d)
+sed 's/ mesh fixed$//' scenes/mesh-coarse.gn > "$adaptive/mesh-adaptive.gn"
+cargo run --release --quiet -- render "$adaptive/mesh-adaptive.gn" -o "$out/mesh-adaptive.png" \
+    --mesh "$out/mesh-adaptive-mesh.png"
+rm -rf "$adaptive"
+
 # Frames every 40 shots; keep a few (named by the frame rule: NAME.SHOTS.png).
 for scene in progressive ambient-on ambient-off; do
     render "$scene"
