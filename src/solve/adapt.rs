@@ -65,11 +65,7 @@ impl Run<'_> {
         cancel: &Cancel,
     ) -> (Option<Mesh>, Solution) {
         loop {
-            let pauses: Vec<f64> = std::env::var("GNRAD_PAUSES")
-                .ok()
-                .map(|p| p.split(',').filter_map(|x| x.parse().ok()).collect())
-                .unwrap_or(PAUSES.to_vec());
-            let pause = pauses.get(round).copied().filter(|&p| p > self.config.settings.threshold);
+            let pause = PAUSES.get(round).copied().filter(|&p| p > self.config.settings.threshold);
             if let Some(stop) = solver.run_until(self.config, observer, cancel, self.start, pause) {
                 return (None, solver.finish(self.start, stop));
             }
@@ -79,19 +75,7 @@ impl Run<'_> {
                 continue;
             }
             let mesh = Mesh::from_plan(self.scene, &plan);
-            if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
-                eprintln!(
-                    "round {round}: shots {} unshot {:.4} -> {} elements at {:.3} s",
-                    solver.shots(),
-                    solver.unshot_fraction(),
-                    mesh.element_count(),
-                    self.start.elapsed().as_secs_f64()
-                );
-            }
             let finer = solver.remesh(self.scene, &mesh);
-            if std::env::var_os("GNRAD_ADAPT_DEBUG").is_some() {
-                eprintln!("  remeshed at {:.3} s", self.start.elapsed().as_secs_f64());
-            }
             let (deeper, solution) = self.go(finer, plan, round, observer, cancel);
             return (Some(deeper.unwrap_or(mesh)), solution);
         }
