@@ -871,9 +871,7 @@ fn written(runs: usize, reference: &Option<HashMap<String, f64>>) {
 /// Any scene file (`cargo bench --bench gems -- path/to/room.gn`): time, and each
 /// surface against the reference, to try a variant of a room.
 fn file(path: &str, runs: usize, reference: &Option<HashMap<String, f64>>) {
-    let scene = scene_file(path);
-    let run =
-        if std::env::var_os("GNRAD_ADAPTIVE").is_some() { solve_adaptive(&scene, runs) } else { solve(&scene, runs) };
+    let run = solve(&scene_file(path), runs);
     let st = &run.solution.stats;
     println!(
         "file/{path}: {} patches {} elements {} shots {:.3} s  {}",

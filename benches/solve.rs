@@ -18,7 +18,7 @@ fn cornell(walls: u32, shadows: u32, threshold: f64) -> Scene {
     let src = src
         .replace("set walls 16", &format!("set walls {walls}"))
         .replace("shadows 4", &format!("shadows {shadows}"))
-        .replace("threshold 0.01", &format!("threshold {threshold}"));
+        .replace("threshold 0.01", &format!("threshold {threshold} mesh fixed"));
     Scene::from_script(&src, &Limits::default()).expect("cornell.gn is valid")
 }
 
