@@ -99,8 +99,8 @@ components:
         name:
           type: string
           description: |
-            max_patches, max_surfaces, max_pixels, max_samples, max_script_bytes,
-            max_variable_bytes or max_expanded_bytes.
+            max_patches, max_elements, max_surfaces, max_pixels, max_samples,
+            max_script_bytes, max_variable_bytes or max_expanded_bytes.
         value:
           type: integer
     Progress:
