@@ -72,11 +72,24 @@ impl<'a> Field<'a> {
 
     /// The continuous field at (s, t) of surface `s`.
     pub fn at(&self, s: usize, u: f64, v: f64) -> DVec3 {
+        self.at_cached(s, u, v, &mut None)
+    }
+
+    /// As [`Field::at`], keeping the last element's corner values in `last` (points read
+    /// in order mostly fall in the element of the one before).
+    fn at_cached(&self, s: usize, u: f64, v: f64, last: &mut Option<(usize, usize, [DVec3; 4])>) -> DVec3 {
         let (c, x, y) = self.cell_at(s, u, v);
         let fs = ((x - c.x as f64) / c.size as f64).clamp(0.0, 1.0);
         let ft = ((y - c.y as f64) / c.size as f64).clamp(0.0, 1.0);
-        let corner = |dx: u64, dy: u64| self.vertex(s, c.x + dx * c.size, c.y + dy * c.size);
-        let (v00, v10, v01, v11) = (corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1));
+        let [v00, v10, v01, v11] = match last {
+            Some((ls, lr, corners)) if *ls == s && *lr == c.receiver => *corners,
+            _ => {
+                let corner = |dx: u64, dy: u64| self.vertex(s, c.x + dx * c.size, c.y + dy * c.size);
+                let corners = [corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1)];
+                *last = Some((s, c.receiver, corners));
+                corners
+            }
+        };
         (1.0 - ft) * ((1.0 - fs) * v00 + fs * v10) + ft * ((1.0 - fs) * v01 + fs * v11)
     }
 
@@ -229,9 +242,11 @@ pub fn resample(planned: &Mesh, values: &[DVec3], display: &Mesh) -> (Vec<DVec3>
         let means = field.cell_means(s, [sm.u, sm.v]);
         if sm.vertex_receivers {
             let (cols, rows) = sm.element_grid();
+            let mut last = None;
             for j in 0..=rows {
                 for i in 0..=cols {
-                    receivers.push(field.at(s, f64::from(i) / f64::from(cols), f64::from(j) / f64::from(rows)));
+                    let (u, v) = (f64::from(i) / f64::from(cols), f64::from(j) / f64::from(rows));
+                    receivers.push(field.at_cached(s, u, v, &mut last));
                 }
             }
         } else {

@@ -29,6 +29,8 @@ const ELEMENTS_PER_PATCH: f64 = 4.0;
 /// elements start no wider than this times the gap: the light between them changes over
 /// the gap's width.
 const ELEMENTS_PER_GAP: f64 = 1.0;
+/// Most nearby surfaces a surface is checked against for narrow gaps.
+const GAP_CANDIDATES: usize = 256;
 
 /// One surface's plan.
 #[derive(Clone, Debug, PartialEq)]
@@ -160,9 +162,15 @@ impl Plan {
                 pa.edge_t.length() / f64::from(pv * sp.elements[1]),
             ];
             let element = size[0].max(size[1]);
-            // Only surfaces nearer than an element can make a gap narrower than one.
+            // Only surfaces nearer than an element can make a gap narrower than one; a
+            // surface looks at no more than `GAP_CANDIDATES` of them (a pile of coincident
+            // surfaces would otherwise cost the square of their number).
             let mut near = Vec::new();
-            bvh.overlapping(&pa.aabb().padded(element), |k| near.push(k));
+            bvh.overlapping(&pa.aabb().padded(element), |k| {
+                if near.len() < GAP_CANDIDATES {
+                    near.push(k);
+                }
+            });
             for (b, pb) in near.into_iter().map(|k| shapes[k]) {
                 let gap = pa.distance(pb.origin);
                 // Facing: nearly opposite normals, each in front of the other, not touching.
@@ -293,9 +301,13 @@ impl Mesh {
         let mut piece_of_patch = Vec::with_capacity(plan.surfaces.len());
         for (index, (surface, sp)) in scene.surfaces.iter().zip(&plan.surfaces).enumerate() {
             let [p0, p1, p2] = surface.corners;
-            let Some(whole) = Parallelogram::new(p0, p1, p2) else { continue };
             let [pu, pv] = sp.patches;
             let mut owner = vec![u32::MAX; sp.patch_count()];
+            // Validation refused degenerate surfaces, so this cannot fail for a Scene.
+            let Some(whole) = Parallelogram::new(p0, p1, p2) else {
+                piece_of_patch.push(owner);
+                continue;
+            };
             for j in 0..pv {
                 for i in 0..pu {
                     if owner[(j * pu + i) as usize] != u32::MAX {
