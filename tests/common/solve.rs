@@ -246,3 +246,24 @@ pub fn perpendicular_common_edge(w: f64, h: f64, l: f64) -> f64 {
         + h2 * (h2 * (1.0 + h2 + w2) / ((1.0 + h2) * (h2 + w2))).ln();
     (w * (1.0 / w).atan() + h * (1.0 / h).atan() - d * (1.0 / d).atan() + log / 4.0) / (PI * w)
 }
+
+/// Howell's catalogue C-13: from the rectangle [x0, x1] x [y0, y1] to the parallel
+/// rectangle [a0, a1] x [b0, b1] at distance c, its sides parallel to the first's.
+pub fn parallel_rectangles([x0, x1, y0, y1]: [f64; 4], [a0, a1, b0, b1]: [f64; 4], c: f64) -> f64 {
+    let g = |x: f64, y: f64| {
+        let (rx, ry) = ((x * x + c * c).sqrt(), (y * y + c * c).sqrt());
+        y * rx * (y / rx).atan() + x * ry * (x / ry).atan() - c * c / 2.0 * (x * x + y * y + c * c).ln()
+    };
+    let mut sum = 0.0;
+    for (i, x) in [x0, x1].into_iter().enumerate() {
+        for (j, y) in [y0, y1].into_iter().enumerate() {
+            for (k, a) in [a0, a1].into_iter().enumerate() {
+                for (l, b) in [b0, b1].into_iter().enumerate() {
+                    let sign = if (i + j + k + l) % 2 == 0 { 1.0 } else { -1.0 };
+                    sum += sign * g(x - a, y - b);
+                }
+            }
+        }
+    }
+    sum / (2.0 * PI * (x1 - x0) * (y1 - y0))
+}
