@@ -9,7 +9,9 @@ use gnrad::solve::{Cancel, Observer, SolveConfig, Solver, Stop};
 
 use crate::common::solve::{parallel_rectangles, point_to_parallel_rectangle, Receivers};
 use crate::scenes::{closed_box, closed_gems_room, uniform_box};
-use crate::{refinement, render_with, scene, small_lamp, solve_own, solved, worst_relative, HEIGHT, LAMP, MODES};
+use crate::{
+    refinement, render_with, scene, small_lamp, solve_own, solved, worst, worst_relative, HEIGHT, LAMP, MODES,
+};
 
 #[test]
 fn the_parallel_rectangles_closed_form_agrees_with_the_catalogue() {
@@ -43,9 +45,9 @@ fn a_closed_box_emitting_everywhere_ends_at_e_over_one_minus_rho_through_refinem
         let options = if mode.is_empty() { "tolerance 0.02" } else { mode };
         let run = solved(&scene(&render_with(&uniform_box("subdivide 3 3", threshold), options)));
         assert_eq!(run.stats.stop, Stop::Converged, "{mode:?}");
-        let worst = run.patches.iter().map(|b| (b.x - 2.0).abs() / 2.0).fold(0.0, f64::max);
-        println!("closed box, {mode:?}: {} -> {} elements, worst patch off {worst:.2e}", run.start, run.elements);
-        assert!(worst <= 2.0 * threshold, "{mode:?}: a patch is {worst:.2e} off 2");
+        let off = worst(run.patches.iter().map(|b| (b.x - 2.0).abs() / 2.0));
+        println!("closed box, {mode:?}: {} -> {} elements, worst patch off {off:.2e}", run.start, run.elements);
+        assert!(off <= 2.0 * threshold, "{mode:?}: a patch is {off:.2e} off 2");
         assert!(run.patches.iter().all(|b| b.x == b.y && b.y == b.z), "{mode:?}");
         if mode.is_empty() {
             assert!(run.elements as u64 > run.start, "the box was not refined: {} elements", run.elements);
@@ -80,7 +82,8 @@ impl Observer for ChannelBalance {
             unshot += solver.unshot()[p] * a;
             emitted += e * a;
         }
-        self.worst = self.worst.max(((absorbed + unshot - emitted) / emitted).abs().max_element());
+        let off = ((absorbed + unshot - emitted) / emitted).abs();
+        self.worst = worst([self.worst, off.x, off.y, off.z]);
         if self.meshes.last() != Some(&mesh.element_count()) {
             self.meshes.push(mesh.element_count());
         }
@@ -143,7 +146,7 @@ fn each_channel_keeps_its_own_light_when_reflectances_differ_by_channel() {
     let materials = "gn_material m radiosity reflect 0.6 0.3 0.8\n\
                      gn_material lamp radiosity reflect 0.6 0.3 0.8 emission 1 2 3\n";
     let exact = DVec3::new(1.0, 2.0, 3.0) / (DVec3::ONE - DVec3::new(0.6, 0.3, 0.8));
-    let mut worst: f64 = 0.0;
+    let mut offs = Vec::new();
     let cases = [
         ("subdivide 3 3", ""),
         ("subdivide 4 4 elements 4 4", "mesh fixed"),
@@ -155,9 +158,10 @@ fn each_channel_keeps_its_own_light_when_reflectances_differ_by_channel() {
         let total: DVec3 = run.means.iter().sum();
         let off = (total - exact) / exact;
         println!("coloured box, {mesh}, {options:?}: sum(A B) off {:.2e} {:.2e} {:.2e}", off.x, off.y, off.z);
-        worst = worst.max(off.abs().max_element());
+        offs.extend(off.abs().to_array());
     }
-    assert!(worst < 5e-4, "a channel's sum(A B) is off by {worst:.2e}");
+    let most = worst(offs);
+    assert!(most < 5e-4, "a channel's sum(A B) is off by {most:.2e}");
 }
 
 /// The receiver sees only the lamp, so its radiosity is rho E F(receiver -> lamp):

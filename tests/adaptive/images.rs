@@ -4,14 +4,14 @@
 use gnrad::render::Image;
 
 use crate::common::solve::shipped_scene;
-use crate::{render_with, run, scene, shadowed_floor, solved, worst_relative};
+use crate::{render_with, run, scene, shadowed_floor, solved, worst, worst_relative};
 
 /// Hand layouts of the floor's elements, as different as a user's guesses.
 const LAYOUTS: [&str; 3] = ["subdivide 2 2 elements 2 2", "subdivide 3 1 elements 1 5", "subdivide 1 1 elements 3 3"];
 
 /// The floor under the plate's shadow, meshed by three hand layouts of its elements,
 /// solved on the solver's own mesh (which starts from them): the floor's and the wall's
-/// mean radiosity within 1% of the first layout's. As the user meshed them (`mesh
+/// mean radiosity (the plate is black) within 1% of the first layout's. As the user meshed them (`mesh
 /// fixed`) the same layouts are over 5% apart, so the agreement is the refinement's.
 #[test]
 fn hand_layouts_of_a_surface_solve_adaptively_to_the_same_means() {
@@ -20,13 +20,16 @@ fn hand_layouts_of_a_surface_solve_adaptively_to_the_same_means() {
             .iter()
             .map(|floor| solved(&scene(&shadowed_floor(floor, &format!("threshold 0.001 {mode}")))))
             .collect();
-        let worst = runs[1..].iter().map(|r| worst_relative(&r.means[1..], &runs[0].means[1..])).fold(0.0, f64::max);
+        let apart = worst(runs[1..].iter().map(|r| worst_relative(&r.means[1..], &runs[0].means[1..])));
         let elements: Vec<_> = runs.iter().map(|r| (r.start, r.elements)).collect();
-        println!("layouts, {mode:?}: elements {elements:?}, surface means apart by at most {worst:.2e}");
+        println!("layouts, {mode:?}: elements {elements:?}, surface means apart by at most {apart:.2e}");
+        for run in &runs {
+            assert!(run.means[1].min_element() > 0.0 && run.means[3].min_element() > 0.0, "{mode:?}: unlit");
+        }
         if mode.is_empty() {
-            assert!(worst < 0.01, "the layouts' means are {:.2}% apart", 100.0 * worst);
+            assert!(apart < 0.01, "the layouts' means are {:.2}% apart", 100.0 * apart);
         } else {
-            assert!(worst > 0.05, "the fixed layouts are only {:.2}% apart: the scene tests nothing", 100.0 * worst);
+            assert!(apart > 0.05, "the fixed layouts are only {:.2}% apart: the scene tests nothing", 100.0 * apart);
         }
     }
 }

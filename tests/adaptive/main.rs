@@ -163,8 +163,15 @@ pub fn solved(scene: &Scene) -> Run {
     run(&small)
 }
 
-/// The largest relative difference between two lists of values, over every channel.
+/// The largest relative difference between two lists of values, over every channel (0
+/// where both are 0, infinite where only `b` is, NaN if any is NaN).
 pub fn worst_relative(a: &[DVec3], b: &[DVec3]) -> f64 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(a, b)| ((*a - *b).abs() / b.abs()).max_element()).fold(0.0, f64::max)
+    let pairs = a.iter().zip(b).flat_map(|(a, b)| a.to_array().into_iter().zip(b.to_array()));
+    worst(pairs.map(|(a, b)| if a == b { 0.0 } else { (a - b).abs() / b.abs() }))
+}
+
+/// The largest of `values` (at least 0), or NaN if any is NaN.
+pub fn worst(values: impl IntoIterator<Item = f64>) -> f64 {
+    values.into_iter().fold(0.0, |worst, d| if d.is_nan() || worst.is_nan() { f64::NAN } else { worst.max(d) })
 }
