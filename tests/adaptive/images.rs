@@ -83,7 +83,7 @@ fn cornell_image(mesh: &str, options: &str) -> (Image, usize) {
 /// The Cornell room written coarse (`subdivide 4 4` everywhere), rendered by the
 /// default mode, against the same room as fine as 32 x 32 patches a surface would be:
 /// 8 x 8 patches of 4 x 4 elements with `mesh fixed` (its 32 x 32 receivers a surface;
-/// it renders within 0.4% mean and 4.1% p99 of `subdivide 32 32`, which takes a minute:
+/// it renders within 0.4% mean and 4.1% p99 of `subdivide 32 32`, which takes 25 s:
 /// `a_coarse_cornell_room_renders_near_the_fine_fixed_mesh`). The per-pixel luminance
 /// difference relative to the mean luminance: its mean and 99th percentile (measured
 /// 1.95% and 14.8%) under 2.5% and 18.5%.
@@ -103,9 +103,9 @@ fn a_coarse_cornell_room_renders_near_a_fine_fixed_mesh() {
 
 /// [`a_coarse_cornell_room_renders_near_a_fine_fixed_mesh`] against the issue's
 /// reference itself, `subdivide 32 32` everywhere with `mesh fixed` (16,384 patches, all
-/// shooting: about a minute): measured 2.19% and 17.8%, held under 2.8% and 22%.
+/// shooting: about 25 s on two cores): measured 2.19% and 17.8%, held under 2.8% and 22%.
 #[test]
-#[ignore = "a minute: the reference solves 16,384 patches, every one shooting"]
+#[ignore = "25 s: the reference solves 16,384 patches, every one shooting"]
 fn a_coarse_cornell_room_renders_near_the_fine_fixed_mesh() {
     let (coarse, elements) = cornell_image("4 4", "");
     let (fine, _) = cornell_image("32 32", "mesh fixed");
