@@ -171,14 +171,20 @@ struct CellLight {
     weight: f64,
     moment_s: f64,
     moment_t: f64,
+    /// Some element's light is negative in some channel and another's positive (or one
+    /// element's channels differ in sign): the light has no one centroid.
+    mixed: bool,
 }
 
 impl CellLight {
     fn of(cells: &PatchCells, columns: Range<u32>, rows: Range<u32>) -> CellLight {
         let (mut sum, mut weight, mut moment_s, mut moment_t) = (DVec3::ZERO, 0.0, 0.0, 0.0);
+        let (mut negative, mut positive) = (false, false);
         for j in rows {
             for i in columns.clone() {
                 let u = cells.unshot_of(i, j);
+                negative |= u.min_element() < 0.0;
+                positive |= u.max_element() > 0.0;
                 sum += u;
                 let w = u.element_sum();
                 weight += w;
@@ -186,7 +192,7 @@ impl CellLight {
                 moment_t += w * (f64::from(j) + 0.5);
             }
         }
-        CellLight { sum, weight, moment_s, moment_t }
+        CellLight { sum, weight, moment_s, moment_t, mixed: negative && positive }
     }
 }
 
@@ -337,7 +343,7 @@ impl Block {
         };
         let single = (i1 - i0) * (j1 - j0) == 1;
         let cut = !cells.covers.is_empty() && block.cut_by_covers(cells, [s0, s1, t0, t1], single, mean * omega);
-        if !single && !cut && light.weight != 0.0 {
+        if !single && !cut && light.weight != 0.0 && !light.mixed {
             block.shift_to_light(cells, &light, [s0, s1, t0, t1]);
         }
         block
@@ -382,10 +388,11 @@ impl Block {
     /// the block that is the light of its elements one by one (the light of y is
     /// B(y) f(y), f(y) ~ f(c) (1 + g.(y - c)): the sum is B A f(c) (1 + g.d), d the light's
     /// centroid less c), where its mean from its centre would miss the g.d term. The
-    /// centroid is of the light summed over channels and kept within the block
-    /// (overshooting leaves unshot light of both signs, whose centroid can lie outside). A
-    /// debt (negative light) moves as well: it takes back light from where it went out,
-    /// so the converged light does not depend on the overshoot.
+    /// centroid is of the light summed over channels and kept within the block. A debt
+    /// (negative light) moves as well: it takes back light from where it went out, so the
+    /// converged light does not depend on the overshoot. Light of both signs (overshooting
+    /// leaves some) has no one centroid, and one over the summed channels would move each
+    /// channel's light by the others': such a block shoots from its centre.
     fn shift_to_light(&mut self, cells: &PatchCells, light: &CellLight, [s0, s1, t0, t1]: [f64; 4]) {
         let (cs, ct) = (0.5 * (s0 + s1), 0.5 * (t0 + t1));
         let weight = light.weight;

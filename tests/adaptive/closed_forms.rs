@@ -98,7 +98,8 @@ impl Observer for ChannelBalance {
 #[test]
 fn a_closed_room_keeps_its_light_in_every_channel_through_refinement() {
     let src = floor_lit_box();
-    let own = scene(&src);
+    // A tolerance low enough that the box refines.
+    let own = scene(&render_with(&src, "tolerance 0.01"));
     let config = SolveConfig { snapshot_every: 1, ..SolveConfig::from_scene(&own) };
     let mut balance = ChannelBalance::default();
     let plan = gnrad::mesh::Plan::automatic(&own);
@@ -139,9 +140,10 @@ fn the_closed_gems_room_keeps_its_light_on_the_solvers_own_mesh() {
 /// 0.05% (the channels never mix): on the solver's own mesh, and on 4 x 4 patches of
 /// 4 x 4 elements with `mesh fixed`, with and without overshooting.
 #[test]
-#[ignore = "shooter blocks move to the centroid of their light summed over channels, which overshooting's \
-            debts of mixed signs push to a block's edge: blue ends 0.5% low on the solver's own mesh, 0.9% \
-            low with mesh fixed, elements and overshoot 1.2"]
+#[ignore = "with overshooting, a shooter block of one-signed light still moves to the centroid of \
+            its light summed over channels, which is not each channel's: blue ends 0.23% high on the \
+            solver's own mesh and with mesh fixed, elements and overshoot 1.2 (without the move, within \
+            0.02%); docs/limitations.md"]
 fn each_channel_keeps_its_own_light_when_reflectances_differ_by_channel() {
     let materials = "gn_material m radiosity reflect 0.6 0.3 0.8\n\
                      gn_material lamp radiosity reflect 0.6 0.3 0.8 emission 1 2 3\n";
@@ -198,7 +200,9 @@ fn a_small_lamp_over_a_large_floor_gives_the_catalogue_form_factors() {
         cx / cell.size
     );
     assert!(element.abs() < 1e-4, "the centre element is {element:.2e} off");
-    assert!(centre.abs() < 2e-3, "the field at the centre is {centre:.2e} off");
+    // One refinement (after the direct light) leaves the peak's elements a level finer
+    // than the plan's: the bilinear field between their corners is 0.35% under the peak.
+    assert!(centre.abs() < 5e-3, "the field at the centre is {centre:.2e} off");
     // The finer solve's mean is as near C-13.
     let off = worst_relative(&own.means()[1..], &[DVec3::splat(mean)]);
     assert!(off < 0.01, "floor's mean off by {off:.2e} at tolerance 0.01");

@@ -84,10 +84,10 @@ fn a_shadowed_floors_answer_does_not_depend_on_when_its_elements_were_made() {
 /// makes unbounded; a budget between refines up to it and no further.
 #[test]
 fn the_budget_bounds_the_adaptive_mesh() {
-    let lamp = scene(&small_lamp("subdivide 4 4", ""));
+    let lamp = scene(&small_lamp("subdivide 4 4", "tolerance 0.02"));
     let free = solve_own(&lamp);
     let (start, most) = (free.start, free.mesh.element_count() as u64);
-    assert!(most > start + 1000, "the floor refines too little to test: {start} -> {most}");
+    assert!(most > start + 500, "the floor refines too little to test: {start} -> {most}");
     for budget in [1, start - 1, start, start + 200, (start + most) / 2, most - 1, most + 1000] {
         let mut within = lamp.clone();
         within.solve.budget = budget;
@@ -101,7 +101,7 @@ fn the_budget_bounds_the_adaptive_mesh() {
     }
     // The budget as a script gives it, through the pipeline.
     let half = (start + most) / 2;
-    let run = solved(&scene(&small_lamp("subdivide 4 4", &format!("budget {half}"))));
+    let run = solved(&scene(&small_lamp("subdivide 4 4", &format!("tolerance 0.02 budget {half}"))));
     assert!(run.elements as u64 <= half && run.elements as u64 > start, "budget {half}: {} elements", run.elements);
 }
 
@@ -110,16 +110,16 @@ fn the_budget_bounds_the_adaptive_mesh() {
 /// the limit holds as given.
 #[test]
 fn the_element_limit_bounds_a_run_without_a_budget() {
-    let free = solve_own(&scene(&small_lamp("subdivide 4 4", "")));
+    let free = solve_own(&scene(&small_lamp("subdivide 4 4", "tolerance 0.02")));
     let (start, most) = (free.start, free.mesh.element_count() as u64);
     let limit = (start + most) / 2;
     let limits = Limits { max_elements: limit, ..Limits::default() };
-    let limited = scene_within(&small_lamp("subdivide 4 4", ""), &limits);
+    let limited = scene_within(&small_lamp("subdivide 4 4", "tolerance 0.02"), &limits);
     assert_eq!(limited.solve.budget, limit);
     let run = solved(&limited);
     println!("element limit {limit}: {start} -> {} elements (unbounded {most})", run.elements);
     assert!(run.elements as u64 <= limit && run.elements as u64 > start, "{} elements", run.elements);
-    let under = scene_within(&small_lamp("subdivide 4 4", &format!("budget {}", start + 200)), &limits);
+    let under = scene_within(&small_lamp("subdivide 4 4", &format!("tolerance 0.02 budget {}", start + 200)), &limits);
     let run = solved(&under);
     assert!(run.elements as u64 <= start + 200, "{} elements", run.elements);
 }
