@@ -10,6 +10,7 @@ use std::time::Instant;
 use glam::DVec3;
 
 use super::control::{Cancel, Observer, Solution, SolveConfig};
+use super::penumbra;
 use super::solver::{relaxation, Solver};
 use super::tuning::PAUSES;
 use crate::mesh::field::Field;
@@ -98,8 +99,9 @@ impl Run<'_> {
 /// The plan patches (surface, row-major patch) to refine, worst first: those holding an
 /// element whose light bends across it (its neighbours' mean on either side, less its
 /// own, doubled) by more than `tolerance` times the scene's mean radiosity (the mean of
-/// the three channels, over its reflecting surfaces by area).
-fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)> {
+/// the three channels, over its reflecting surfaces by area), or a penumbra element whose
+/// neighbours on either side differ by more than that (`penumbra::raise_at_edges`).
+pub(super) fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)> {
     let mesh = solver.mesh();
     let values = solver.receiver_radiosity();
     let Some(field) = Field::new(mesh, &values) else { return Vec::new() };
@@ -137,6 +139,7 @@ fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)
             let k = (c.y / per[1]) as usize * sp.patches[0] as usize + (c.x / per[0]) as usize;
             worst[k] = worst[k].max(differ);
         }
+        penumbra::raise_at_edges(solver, &field, &values, s, sp, &mut worst);
         for (k, &w) in worst.iter().enumerate() {
             if w > limit && sp.levels[k] < MAX_LEVEL {
                 wanted.push((w, s, k));

@@ -3,7 +3,8 @@
 //! shooter (`tile`), which of its receivers straddle a cover's edge or the shooter's
 //! plane, and whether its form factors interpolate (`interpolate`). Per row, the light
 //! each lane gets (`row`), times the surface's reflectance, into the receivers' radiosity
-//! (structure of arrays).
+//! (structure of arrays), and where a receiver's rays disagree, into its penumbra record
+//! (`penumbra`).
 
 use glam::DVec3;
 
@@ -11,6 +12,7 @@ use super::horizon::crosses;
 use super::interpolate::{tile_xi, TileBlocks};
 use super::isa::{self, Kernel};
 use super::kernel::LANES;
+use super::penumbra;
 use super::receiving::Receiving;
 use super::schedule::{tile_span, Band, BandSlices};
 use super::shooter::Shooter;
@@ -37,6 +39,9 @@ pub(super) struct ShotContext<'a> {
     /// A coarse shot's coarse pass: `receivers` are patch quarters (which straddle by
     /// `SurfaceInfo::coarse_straddles`).
     pub(super) coarse: bool,
+    /// What this shot adds to the penumbra record of a receiver whose rays disagree: its
+    /// share of the emitted power (0: it records none; `penumbra`).
+    pub(super) penumbra_share: f32,
 }
 
 /// What a tile's rows share.
@@ -136,13 +141,19 @@ impl ShotContext<'_> {
             let tile = Tile { col0, row0: band.row0, ncol, nrow: band.rows };
             let mut scratch = TileScratch::new();
             let plan = self.plan_tile((sm, info), rec, band, tile, &mut scratch, tile_blocks, &mut cache);
+            let records = self.penumbra_share > 0.0 && matches!(plan.view, View::Partial(_) | View::Trace);
+            let targets = if sm.has_elements { plan.targets } else { 1 };
             for r in 0..(band.rows as usize).min(LANES) {
                 let delta = if matches!(plan.view, View::Blocked) {
                     [[0.0f64; LANES]; 3]
                 } else {
                     self.row_light((sm, info), rec, &plan, r, tile_blocks, &mut cache)
                 };
-                apply(&mut out, r * cols + col0 as usize, ncol as usize, info.reflect, &delta);
+                let row = r * cols + col0 as usize;
+                apply(&mut out, row, ncol as usize, info.reflect, &delta);
+                if let (true, Some(p)) = (records, out.penumbra.as_deref_mut()) {
+                    penumbra::record(&mut p[row..row + ncol as usize], &plan.vis[r], targets, self.penumbra_share);
+                }
             }
             col0 += ncol;
         }

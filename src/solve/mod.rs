@@ -30,6 +30,8 @@
 //!   visibility and `interpolate`d or exact form factors, then each `row`'s light, with
 //!   `horizon` where the shooter's plane crosses the surface) and `gather` (step 3:
 //!   elements and patches).
+//! - `adapt`, `remesh`, `penumbra`: the adaptive solve, the move onto a refined mesh, and
+//!   the record of where shadow rays disagreed, which the refinement reads.
 //! - `kernel` (the form-factor inner loop), `isa` (the one dispatch over AVX-512, AVX2 and
 //!   portable code), `formfactor`, `visibility`, `contact`, `ambient`: the numerical parts,
 //!   each replaceable on its own.
@@ -52,6 +54,7 @@ mod gather;
 mod horizon;
 mod interpolate;
 mod isa;
+mod penumbra;
 mod receiving;
 mod remesh;
 mod row;

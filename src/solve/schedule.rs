@@ -123,10 +123,12 @@ impl<'a> ChannelsMut<'a> {
     }
 }
 
-/// A run of receivers' radiosity and last-shot increments, for step 2 of a shot.
+/// A run of receivers' radiosity, last-shot increments and penumbra record (the fine
+/// pass's receivers only: `penumbra`), for step 2 of a shot.
 pub(super) struct BandSlices<'a> {
     pub(super) radiosity: ChannelsMut<'a>,
     pub(super) delta: ChannelsMut<'a>,
+    pub(super) penumbra: Option<&'a mut [f32]>,
 }
 
 impl<'a> BandSlices<'a> {
@@ -135,13 +137,24 @@ impl<'a> BandSlices<'a> {
     }
 
     pub(super) fn reborrow(&mut self) -> BandSlices<'_> {
-        BandSlices { radiosity: self.radiosity.reborrow(), delta: self.delta.reborrow() }
+        BandSlices {
+            radiosity: self.radiosity.reborrow(),
+            delta: self.delta.reborrow(),
+            penumbra: self.penumbra.as_deref_mut(),
+        }
     }
 
     pub(super) fn split_at(self, k: usize) -> (BandSlices<'a>, BandSlices<'a>) {
         let (r1, r2) = self.radiosity.split_at(k);
         let (d1, d2) = self.delta.split_at(k);
-        (BandSlices { radiosity: r1, delta: d1 }, BandSlices { radiosity: r2, delta: d2 })
+        let (p1, p2) = match self.penumbra {
+            Some(p) => {
+                let (a, b) = p.split_at_mut(k);
+                (Some(a), Some(b))
+            }
+            None => (None, None),
+        };
+        (BandSlices { radiosity: r1, delta: d1, penumbra: p1 }, BandSlices { radiosity: r2, delta: d2, penumbra: p2 })
     }
 }
 
@@ -240,9 +253,10 @@ pub(super) struct PassSlices<'a> {
 }
 
 impl<'a> PassSlices<'a> {
-    /// Every receiver of a pass: radiosity `c`, this shot's increments `d`.
-    pub(super) fn of(c: &'a mut Channels, d: &'a mut Channels) -> PassSlices<'a> {
-        let out = BandSlices { radiosity: ChannelsMut::of(c), delta: ChannelsMut::of(d) };
+    /// Every receiver of a pass: radiosity `c`, this shot's increments `d`, and where the
+    /// pass records them, its penumbrae `p` (`penumbra`).
+    pub(super) fn of(c: &'a mut Channels, d: &'a mut Channels, p: Option<&'a mut [f32]>) -> PassSlices<'a> {
+        let out = BandSlices { radiosity: ChannelsMut::of(c), delta: ChannelsMut::of(d), penumbra: p };
         PassSlices { out, base: 0 }
     }
 

@@ -16,6 +16,7 @@ use super::coarse::{coarse_grid, is_coarse_shot, receivers_with_pending};
 use super::control::{stop_before_shot, Cancel, Observer, Progress, Solution, SolveConfig, SolveStats, Stop};
 use super::gather::{GatherContext, GatherSlices};
 use super::isa::Kernel;
+use super::penumbra;
 use super::receiving::{Receiving, ReceivingContext};
 use super::schedule::{bands_over, run_surfaces, Band, Channels, ChannelsMut, Pass, PassSlices, Shot, ShotSlices};
 use super::shooter::Shooter;
@@ -49,6 +50,10 @@ pub struct Solver<'m> {
     /// Per receiver: what the last shot added (valid where it was received: on the
     /// surfaces that got light, in a coarse shot only on their patches near the shooter).
     pub(super) delta: Channels,
+    /// Per receiver: the summed shares of the emitted power of the shots its shadow rays
+    /// disagreed in (`penumbra`), recorded only while `records_penumbrae`.
+    pub(super) penumbra: Vec<f32>,
+    pub(super) records_penumbrae: bool,
     /// Coarse shots: per surface its coarse receivers (the centres of each patch's
     /// quarters: `coarse_grid`), the bands over them, and what the last coarse shot
     /// added to each (valid on the quarters it was received on).
@@ -107,6 +112,8 @@ impl<'m> Solver<'m> {
             element_unshot,
             receiver_radiosity,
             delta: Channels::zeros(mesh.receiver_count()),
+            penumbra: vec![0.0; mesh.receiver_count()],
+            records_penumbrae: true,
             coarse_bands: bands_over(&coarse_surfaces),
             coarse_surfaces,
             coarse_delta: Channels::zeros(coarse_count),
@@ -277,6 +284,7 @@ impl<'m> Solver<'m> {
             rays,
             kernel: self.kernel,
             coarse: false,
+            penumbra_share: if self.records_penumbrae { penumbra::shot_share(shot, self.emitted_power) } else { 0.0 },
         };
         let shot = Shot {
             prep,
@@ -288,13 +296,13 @@ impl<'m> Solver<'m> {
             },
             fine: Pass { ctx: fine, bands: &self.bands },
             coarse: coarse.then(|| Pass {
-                ctx: ShotContext { receivers: &self.coarse_surfaces, coarse: true, ..fine },
+                ctx: ShotContext { receivers: &self.coarse_surfaces, coarse: true, penumbra_share: 0.0, ..fine },
                 bands: &self.coarse_bands,
             }),
         };
         let out = ShotSlices {
-            fine: PassSlices::of(&mut self.receiver_radiosity, &mut self.delta),
-            coarse: coarse.then(|| PassSlices::of(&mut self.pending, &mut self.coarse_delta)),
+            fine: PassSlices::of(&mut self.receiver_radiosity, &mut self.delta, Some(&mut self.penumbra)),
+            coarse: coarse.then(|| PassSlices::of(&mut self.pending, &mut self.coarse_delta, None)),
             patches: GatherSlices {
                 radiosity: &mut self.radiosity,
                 unshot: &mut self.unshot,

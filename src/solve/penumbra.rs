@@ -1,0 +1,233 @@
+//! Penumbrae: where a shadow's edge crosses a receiver. In a shot, a receiver whose shadow
+//! rays disagree (some targets seen, some hidden) gets the shot's share of the emitted
+//! power added to its record (`Solver::penumbra`, written by `band` through its band's
+//! slice). The adaptive solve refines a patch holding an element whose record is at least
+//! `PENUMBRA_SHARE` and whose neighbours on either side differ by more than the tolerance
+//! (`raise_at_edges`): a shadow edge crossing an element makes that jump, which the
+//! second difference (at the element and its neighbours) sees only in part.
+
+use glam::DVec3;
+
+use super::kernel::LANES;
+use super::shooter::Shooter;
+use super::solver::Solver;
+use super::tuning::PENUMBRA_SHARE;
+use crate::mesh::field::Field;
+use crate::mesh::plan::{SurfacePlan, MAX_LEVEL};
+
+/// Visibility within this of 0 or 1 counts as 0 or 1 (a traced view holds a weighted sum).
+const EXACT: f64 = 1e-9;
+
+/// What a shot from `shooter` adds to the record of a receiver its rays disagree at: the
+/// power it sends over the emitted power (0 in a scene that emits nothing).
+pub(super) fn shot_share(shooter: &Shooter, emitted_power: f64) -> f32 {
+    let whole = &shooter.blocks[0];
+    let share = whole.power.abs().element_sum() * whole.area / emitted_power;
+    if share.is_finite() && share > 0.0 {
+        share as f32
+    } else {
+        0.0
+    }
+}
+
+/// Adds `share` to `out` (a tile row's receivers) at each lane whose visibility of the
+/// first `targets` targets in `vis` (per target, per lane) is not all 0 nor all 1.
+#[inline(always)]
+pub(super) fn record(out: &mut [f32], vis: &[[f64; LANES]; 4], targets: usize, share: f32) {
+    for (l, p) in out.iter_mut().enumerate() {
+        let (mut lo, mut hi) = (1.0f64, 0.0f64);
+        for v in &vis[..targets] {
+            (lo, hi) = (lo.min(v[l]), hi.max(v[l]));
+        }
+        if hi > EXACT && lo < 1.0 - EXACT {
+            *p += share;
+        }
+    }
+}
+
+/// Raises `worst` (per plan patch of surface `s`, row by row) to the largest jump across
+/// its penumbra elements (their records at least `PENUMBRA_SHARE`): how far the light of
+/// an element's neighbours on either side differ, each way (`values`: per receiver; a
+/// missing neighbour counts as the element itself).
+pub(super) fn raise_at_edges(
+    solver: &Solver,
+    field: &Field,
+    values: &[DVec3],
+    s: usize,
+    sp: &SurfacePlan,
+    worst: &mut [f64],
+) {
+    let light = |v: DVec3| v.element_sum() / 3.0;
+    let [cx, cy] = field.lattice(s);
+    let per = sp.elements.map(|e| u64::from(e) << MAX_LEVEL);
+    for c in field.cells(s) {
+        if solver.penumbra[c.receiver] < PENUMBRA_SHARE {
+            continue;
+        }
+        let here = light(values[c.receiver]);
+        let at = |x: u64, y: u64| if x < cx && y < cy { light(values[field.cell(s, x, y).receiver]) } else { here };
+        let jump = (at(c.x + c.size, c.y) - at(c.x.wrapping_sub(1), c.y))
+            .abs()
+            .max((at(c.x, c.y + c.size) - at(c.x, c.y.wrapping_sub(1))).abs());
+        let k = (c.y / per[1]) as usize * sp.patches[0] as usize + (c.x / per[0]) as usize;
+        worst[k] = worst[k].max(jump);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{Mesh, Plan};
+    use crate::scene::{Limits, Scene};
+    use crate::solve::adapt::to_refine;
+    use crate::solve::control::{Cancel, SolveConfig};
+
+    // A small square lamp facing down, a thin plate half way down over part of a big floor.
+    const LAMP: (f64, f64, f64) = (99.0, 101.0, 200.0); // x from, x to, height
+    const PLATE: (f64, f64) = (78.125, 100.0); // its edge's x (it covers x <= that), height
+    const FLOOR: f64 = 200.0; // the floor's side
+
+    /// The scene, its floor (surface 0) subdivided by `floor` (the rest of its command).
+    fn scene(floor: &str) -> Scene {
+        let ((l0, l1, lh), (pe, ph)) = (LAMP, PLATE);
+        let src = format!(
+            "gn_material grey radiosity reflect 0.5 0.5 0.5\n\
+             gn_material black radiosity reflect 0 0 0\n\
+             gn_material lamp radiosity reflect 0 0 0 emission 100 100 100\n\
+             gn_model floor recsurface {{{{0 0 0}} {{0 0 {FLOOR}}} {{{FLOOR} 0 0}}}} {floor} material grey\n\
+             gn_model plate recsurface {{{{0 {ph} 0}} {{0 {ph} {FLOOR}}} {{{pe} {ph} 0}}}} subdivide 1 1 material black\n\
+             gn_model lamp recsurface {{{{{l0} {lh} 99}} {{{l1} {lh} 99}} {{{l0} {lh} 101}}}} subdivide 1 1 material lamp\n\
+             gn_camera main eye 100 150 -300 lookat 100 50 100 fov 60 size 64 64 shadows 4\n\
+             gn_render main threshold 0.001\n"
+        );
+        Scene::from_script(&src, &Limits::default()).expect("a valid scene")
+    }
+
+    /// Where on the floor the lamp is partly hidden: x from the last point that sees none of
+    /// it to the first that sees all of it (a floor point at x sees lamp point lx past the
+    /// plate's plane at x + (lx - x) h / H, hidden where that is under the plate).
+    fn penumbra_band() -> (f64, f64) {
+        let ((l0, l1, lh), (pe, ph)) = (LAMP, PLATE);
+        let f = ph / lh;
+        ((pe - l1 * f) / (1.0 - f), (pe - l0 * f) / (1.0 - f))
+    }
+
+    #[test]
+    fn the_receivers_under_a_sharp_shadows_edge_are_in_penumbra_and_those_away_from_it_are_not() {
+        let scene = scene("subdivide 10 10 elements 2 2");
+        let mesh = Mesh::new(&scene);
+        let mut solver = Solver::new(&scene, &mesh);
+        assert_eq!(solver.shoot_next(), Some(mesh.surfaces[2].first_patch as usize), "the lamp shoots first");
+        let (lo, hi) = penumbra_band();
+        assert!(hi - lo < 0.25 * FLOOR / 20.0, "a sharp shadow: its penumbra {lo}..{hi} is thinner than an element");
+        let sm = &mesh.surfaces[0];
+        let (cols, rows) = sm.receiver_grid();
+        // The floor's (s, t) run along z and x: half an element along x.
+        let half = 0.5 * FLOOR / f64::from(rows);
+        let (mut edge, mut away) = (0, 0);
+        for (i, j) in (0..rows).flat_map(|j| (0..cols).map(move |i| (i, j))) {
+            let x = sm.receiver_point(i, j).x;
+            let record = solver.penumbra[sm.receiver(i, j)];
+            if x + half <= lo || x - half >= hi {
+                // No point of the element sees part of the lamp.
+                assert_eq!(record, 0.0, "element at x = {x}, away from the edge");
+                away += 1;
+            } else if x - 0.5 * half <= lo && hi <= x + 0.5 * half {
+                // The edge crosses its middle half: its rays (spread from 1/8 to 7/8 of it)
+                // leave from the umbra and from the light.
+                assert!(record >= PENUMBRA_SHARE, "element at x = {x}, under the edge: {record}");
+                edge += 1;
+            }
+        }
+        assert_eq!((edge, away), (cols as usize, (cols * (rows - 1)) as usize));
+    }
+
+    #[test]
+    fn recording_penumbrae_leaves_the_radiosity_bit_for_bit_as_it_was() {
+        let src = include_str!("../../benches/scenes/gems-room-2k-e4.gn");
+        let scene = Scene::from_script(src, &Limits::default()).expect("a valid scene");
+        let mesh = Mesh::new(&scene);
+        let config = SolveConfig::from_scene(&scene);
+        let run = |records: bool| {
+            let mut solver = Solver::new(&scene, &mesh);
+            solver.records_penumbrae = records;
+            let start = std::time::Instant::now();
+            solver.run_until(&config, &mut (), &Cancel::new(), start, None);
+            (solver.receiver_radiosity(), solver.radiosity().to_vec(), solver.penumbra.clone())
+        };
+        let (with, without) = (run(true), run(false));
+        let bits = |v: &[DVec3]| v.iter().flat_map(|b| b.to_array().map(f64::to_bits)).collect::<Vec<u64>>();
+        assert_eq!(bits(&with.0), bits(&without.0), "receivers");
+        assert_eq!(bits(&with.1), bits(&without.1), "patches");
+        assert!(with.2.iter().filter(|&&p| p >= PENUMBRA_SHARE).count() > 100, "the blocks' shadows are recorded");
+        assert!(without.2.iter().all(|&p| p == 0.0));
+    }
+
+    #[test]
+    fn the_penumbra_record_is_the_same_on_one_thread_and_two() {
+        let src = include_str!("../../benches/scenes/gems-room-2k-e4.gn");
+        let scene = Scene::from_script(src, &Limits::default()).expect("a valid scene");
+        let mesh = Mesh::new(&scene);
+        let config = SolveConfig::from_scene(&scene);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a pool");
+            pool.install(|| {
+                let mut solver = Solver::new(&scene, &mesh);
+                solver.run_until(&config, &mut (), &Cancel::new(), std::time::Instant::now(), None);
+                solver.penumbra.iter().map(|p| p.to_bits()).collect::<Vec<u32>>()
+            })
+        };
+        assert_eq!(run(1), run(2));
+    }
+
+    /// The floor's plan patches (row-major) whose x-range holds the penumbra band.
+    fn edge_patches(plan: &Plan) -> Vec<usize> {
+        let sp = &plan.surfaces[0];
+        let (lo, hi) = penumbra_band();
+        let width = FLOOR / f64::from(sp.patches[1]);
+        (0..sp.patch_count())
+            .filter(|&k| {
+                let j = (k / sp.patches[0] as usize) as f64;
+                j * width <= lo && hi <= (j + 1.0) * width
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_sharp_shadows_edge_refines_the_patches_it_crosses_where_the_second_difference_alone_does_not() {
+        let scene = scene("subdivide 4 4");
+        let plan = Plan::automatic(&scene);
+        let mesh = Mesh::from_plan(&scene, &plan);
+        let mut solver = Solver::new(&scene, &mesh);
+        solver.shoot_next();
+        let edge = edge_patches(&plan);
+        assert_eq!(edge.len(), plan.surfaces[0].patches[0] as usize, "one row of patches along the edge");
+        let tolerance = 1.0;
+        let mut wanted: Vec<(usize, usize)> = to_refine(&solver, &plan, tolerance);
+        wanted.sort();
+        eprintln!("with penumbrae: {wanted:?}");
+        solver.penumbra.fill(0.0);
+        let alone = to_refine(&solver, &plan, tolerance);
+        eprintln!("second difference alone: {alone:?}");
+        assert_eq!(wanted, edge.iter().map(|&k| (0, k)).collect::<Vec<_>>());
+        assert!(alone.iter().all(|w| !wanted.contains(w)), "{alone:?}");
+    }
+
+    #[test]
+    fn an_adaptive_solve_refines_along_a_sharp_shadows_edge() {
+        let scene = scene("subdivide 4 4");
+        let plan = Plan::automatic(&scene);
+        let config = SolveConfig::from_scene(&scene);
+        let refinement = crate::solve::Refinement { tolerance: 1.0, budget: 1_000_000 };
+        let (mesh, _) =
+            crate::solve::solve_adaptive(&scene, plan.clone(), refinement, &config, &mut (), &Cancel::new());
+        let levels = &Plan::of(&mesh).expect("a planned mesh").surfaces[0].levels;
+        eprintln!("levels {levels:?}");
+        // The patches the edge crosses are the finest, every other one coarser (2:1 balance
+        // raises their neighbours).
+        let edge = edge_patches(&plan);
+        let finest = edge.iter().map(|&k| levels[k]).min().unwrap_or(0);
+        let others = (0..levels.len()).filter(|k| !edge.contains(k)).map(|k| levels[k]).max().unwrap_or(0);
+        assert!(finest > others, "{levels:?}");
+    }
+}
