@@ -141,8 +141,9 @@ impl ShotContext<'_> {
             let tile = Tile { col0, row0: band.row0, ncol, nrow: band.rows };
             let mut scratch = TileScratch::new();
             let plan = self.plan_tile((sm, info), rec, band, tile, &mut scratch, tile_blocks, &mut cache);
-            let records = self.penumbra_share > 0.0 && matches!(plan.view, View::Partial(_) | View::Trace);
-            let targets = if sm.has_elements { plan.targets } else { 1 };
+            // (Surfaces with elements only: the refinement reads no others.)
+            let records =
+                self.penumbra_share > 0.0 && sm.has_elements && matches!(plan.view, View::Partial(_) | View::Trace);
             for r in 0..(band.rows as usize).min(LANES) {
                 let delta = if matches!(plan.view, View::Blocked) {
                     [[0.0f64; LANES]; 3]
@@ -152,7 +153,7 @@ impl ShotContext<'_> {
                 let row = r * cols + col0 as usize;
                 apply(&mut out, row, ncol as usize, info.reflect, &delta);
                 if let (true, Some(p)) = (records, out.penumbra.as_deref_mut()) {
-                    penumbra::record(&mut p[row..row + ncol as usize], &plan.vis[r], targets, self.penumbra_share);
+                    penumbra::record(&mut p[row..row + ncol as usize], &plan.vis[r], plan.targets, self.penumbra_share);
                 }
             }
             col0 += ncol;

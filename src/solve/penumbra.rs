@@ -1,7 +1,7 @@
-//! Penumbrae: where a shadow's edge crosses a receiver. In a shot, a receiver whose shadow
-//! rays disagree (some targets seen, some hidden) gets the shot's share of the emitted
-//! power added to its record (`Solver::penumbra`, written by `band` through its band's
-//! slice). The adaptive solve refines a patch holding an element whose record is at least
+//! Penumbrae: where a shadow's edge crosses a receiver. In a shot sending at least
+//! `PENUMBRA_SHOT` of the emitted power, a receiver whose shadow rays disagree (some
+//! targets seen, some hidden) gets the shot's share of the emitted power added to its
+//! record (`Solver::penumbra`, written by `band` through its band's slice). The adaptive solve refines a patch holding an element whose record is at least
 //! `PENUMBRA_SHARE` and whose neighbours on either side differ by more than the tolerance
 //! (`raise_at_edges`): a shadow edge crossing an element makes that jump, which the
 //! second difference (at the element and its neighbours) sees only in part.
@@ -11,7 +11,7 @@ use glam::DVec3;
 use super::kernel::LANES;
 use super::shooter::Shooter;
 use super::solver::Solver;
-use super::tuning::PENUMBRA_SHARE;
+use super::tuning::{PENUMBRA_SHARE, PENUMBRA_SHOT};
 use crate::mesh::field::Field;
 use crate::mesh::plan::{SurfacePlan, MAX_LEVEL};
 
@@ -19,29 +19,36 @@ use crate::mesh::plan::{SurfacePlan, MAX_LEVEL};
 const EXACT: f64 = 1e-9;
 
 /// What a shot from `shooter` adds to the record of a receiver its rays disagree at: the
-/// power it sends over the emitted power (0 in a scene that emits nothing).
+/// power it sends over the emitted power, if at least `PENUMBRA_SHOT` (else 0: it records
+/// nothing).
 pub(super) fn shot_share(shooter: &Shooter, emitted_power: f64) -> f32 {
     let whole = &shooter.blocks[0];
-    let share = whole.power.abs().element_sum() * whole.area / emitted_power;
-    if share.is_finite() && share > 0.0 {
-        share as f32
+    let share = (whole.power.abs().element_sum() * whole.area / emitted_power) as f32;
+    if share.is_finite() && share >= PENUMBRA_SHOT {
+        share
     } else {
         0.0
     }
 }
 
-/// Adds `share` to `out` (a tile row's receivers) at each lane whose visibility of the
-/// first `targets` targets in `vis` (per target, per lane) is not all 0 nor all 1.
+/// Adds `share` to `out` (a tile row's receivers, at most `LANES`) at each lane whose
+/// visibility of the first `targets` targets in `vis` (per target, per lane) is not all 0
+/// nor all 1. (Lane by lane over fixed arrays, so it compiles to vector operations.)
 #[inline(always)]
 pub(super) fn record(out: &mut [f32], vis: &[[f64; LANES]; 4], targets: usize, share: f32) {
-    for (l, p) in out.iter_mut().enumerate() {
-        let (mut lo, mut hi) = (1.0f64, 0.0f64);
-        for v in &vis[..targets] {
-            (lo, hi) = (lo.min(v[l]), hi.max(v[l]));
+    let (mut lo, mut hi) = ([1.0f64; LANES], [0.0f64; LANES]);
+    for v in &vis[..targets] {
+        for l in 0..LANES {
+            lo[l] = if v[l] < lo[l] { v[l] } else { lo[l] };
+            hi[l] = if v[l] > hi[l] { v[l] } else { hi[l] };
         }
-        if hi > EXACT && lo < 1.0 - EXACT {
-            *p += share;
-        }
+    }
+    let mut add = [0.0f32; LANES];
+    for l in 0..LANES {
+        add[l] = if hi[l] > EXACT && lo[l] < 1.0 - EXACT { share } else { 0.0 };
+    }
+    for (p, a) in out.iter_mut().zip(add) {
+        *p += a;
     }
 }
 
