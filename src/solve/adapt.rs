@@ -99,8 +99,8 @@ impl Run<'_> {
 /// The plan patches (surface, row-major patch) to refine, worst first: those holding an
 /// element whose light bends across it (its neighbours' mean on either side, less its
 /// own, doubled) by more than `tolerance` times the scene's mean radiosity (the mean of
-/// the three channels, over its reflecting surfaces by area), or a penumbra element whose
-/// neighbours on either side differ by more than that (`penumbra::raise_at_edges`).
+/// the three channels, over its reflecting surfaces by area), or an element a shadow's
+/// edge of more than that contrast crosses (`penumbra::raise_at_edges`).
 pub(super) fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)> {
     let mesh = solver.mesh();
     let values = solver.receiver_radiosity();
@@ -139,7 +139,7 @@ pub(super) fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(us
             let k = (c.y / per[1]) as usize * sp.patches[0] as usize + (c.x / per[0]) as usize;
             worst[k] = worst[k].max(differ);
         }
-        penumbra::raise_at_edges(solver, &field, &values, s, sp, &mut worst);
+        penumbra::raise_at_edges(solver, &field, (s, sp), limit, &mut worst);
         for (k, &w) in worst.iter().enumerate() {
             if w > limit && sp.levels[k] < MAX_LEVEL {
                 wanted.push((w, s, k));

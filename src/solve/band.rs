@@ -39,9 +39,9 @@ pub(super) struct ShotContext<'a> {
     /// A coarse shot's coarse pass: `receivers` are patch quarters (which straddle by
     /// `SurfaceInfo::coarse_straddles`).
     pub(super) coarse: bool,
-    /// What this shot adds to the penumbra record of a receiver whose rays disagree: its
-    /// share of the emitted power (0: it records none; `penumbra`).
-    pub(super) penumbra_share: f32,
+    /// This shot raises the penumbra record of each receiver whose rays disagree to its
+    /// unshadowed light (`penumbra`).
+    pub(super) records_penumbrae: bool,
 }
 
 /// What a tile's rows share.
@@ -143,7 +143,7 @@ impl ShotContext<'_> {
             let plan = self.plan_tile((sm, info), rec, band, tile, &mut scratch, tile_blocks, &mut cache);
             // (Surfaces with elements only: the refinement reads no others.)
             let records =
-                self.penumbra_share > 0.0 && sm.has_elements && matches!(plan.view, View::Partial(_) | View::Trace);
+                self.records_penumbrae && sm.has_elements && matches!(plan.view, View::Partial(_) | View::Trace);
             for r in 0..(band.rows as usize).min(LANES) {
                 let delta = if matches!(plan.view, View::Blocked) {
                     [[0.0f64; LANES]; 3]
@@ -153,7 +153,8 @@ impl ShotContext<'_> {
                 let row = r * cols + col0 as usize;
                 apply(&mut out, row, ncol as usize, info.reflect, &delta);
                 if let (true, Some(p)) = (records, out.penumbra.as_deref_mut()) {
-                    penumbra::record(&mut p[row..row + ncol as usize], &plan.vis[r], plan.targets, self.penumbra_share);
+                    let vis = (&plan.vis[r], &rec.weights, plan.targets);
+                    penumbra::record(&mut p[row..row + ncol as usize], vis, &delta, info.reflect);
                 }
             }
             col0 += ncol;

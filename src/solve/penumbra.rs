@@ -1,83 +1,80 @@
 //! Penumbrae: where a shadow's edge crosses a receiver. In a shot sending at least
 //! `PENUMBRA_SHOT` of the emitted power, a receiver whose shadow rays disagree (some
-//! targets seen, some hidden) gets the shot's share of the emitted power added to its
-//! record (`Solver::penumbra`, written by `band` through its band's slice). The adaptive solve refines a patch holding an element whose record is at least
-//! `PENUMBRA_SHARE` and whose neighbours on either side differ by more than the tolerance
-//! (`raise_at_edges`): a shadow edge crossing an element makes that jump, which the
-//! second difference (at the element and its neighbours) sees only in part.
+//! targets seen, some hidden) records the light the shot would have brought it unshadowed
+//! (the largest such: `Solver::penumbra`, written by `band` through its band's slice): the
+//! contrast of the edge across it. The adaptive solve refines a patch holding an element
+//! whose record is more than its tolerance times the scene's mean radiosity
+//! (`raise_at_edges`), even where the second difference, which sees an edge across an
+//! element as about half its contrast, does not.
 
 use glam::DVec3;
 
 use super::kernel::LANES;
 use super::shooter::Shooter;
 use super::solver::Solver;
-use super::tuning::{PENUMBRA_SHARE, PENUMBRA_SHOT};
+use super::tuning::PENUMBRA_SHOT;
 use crate::mesh::field::Field;
 use crate::mesh::plan::{SurfacePlan, MAX_LEVEL};
 
 /// Visibility within this of 0 or 1 counts as 0 or 1 (a traced view holds a weighted sum).
 const EXACT: f64 = 1e-9;
+/// The least share of a receiver's rays taken as seeing the shooter, for its unshadowed
+/// light (half of one ray in four).
+const LEAST_SEEN: f64 = 0.125;
 
-/// What a shot from `shooter` adds to the record of a receiver its rays disagree at: the
-/// power it sends over the emitted power, if at least `PENUMBRA_SHOT` (else 0: it records
-/// nothing).
-pub(super) fn shot_share(shooter: &Shooter, emitted_power: f64) -> f32 {
+/// Whether a shot from `shooter` records penumbrae: it sends at least `PENUMBRA_SHOT` of
+/// the emitted power.
+pub(super) fn records(shooter: &Shooter, emitted_power: f64) -> bool {
     let whole = &shooter.blocks[0];
-    let share = (whole.power.abs().element_sum() * whole.area / emitted_power) as f32;
-    if share.is_finite() && share >= PENUMBRA_SHOT {
-        share
-    } else {
-        0.0
-    }
+    whole.power.abs().element_sum() * whole.area >= f64::from(PENUMBRA_SHOT) * emitted_power
 }
 
-/// Adds `share` to `out` (a tile row's receivers, at most `LANES`) at each lane whose
-/// visibility of the first `targets` targets in `vis` (per target, per lane) is not all 0
-/// nor all 1. (Lane by lane over fixed arrays, so it compiles to vector operations.)
+/// Raises `out` (a tile row's receivers, at most `LANES`) to the unshadowed light of each
+/// lane whose visibility of the first `targets` targets in `vis` (per target and lane,
+/// weighted by `weights`) is not all 0 nor all 1: the light it got, `delta` (per channel,
+/// before the reflectance `rho`; the mean of the channels), over the share it saw.
 #[inline(always)]
-pub(super) fn record(out: &mut [f32], vis: &[[f64; LANES]; 4], targets: usize, share: f32) {
-    let (mut lo, mut hi) = ([1.0f64; LANES], [0.0f64; LANES]);
-    for v in &vis[..targets] {
+pub(super) fn record(
+    out: &mut [f32],
+    (vis, weights, targets): (&[[f64; LANES]; 4], &[f64; 4], usize),
+    delta: &[[f64; LANES]; 3],
+    rho: DVec3,
+) {
+    let (mut lo, mut hi, mut seen) = ([1.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+    let total: f64 = weights[..targets].iter().sum();
+    for (v, &w) in vis[..targets].iter().zip(weights) {
         for l in 0..LANES {
             lo[l] = if v[l] < lo[l] { v[l] } else { lo[l] };
             hi[l] = if v[l] > hi[l] { v[l] } else { hi[l] };
+            seen[l] += w * v[l];
         }
     }
-    let mut add = [0.0f32; LANES];
-    for l in 0..LANES {
-        add[l] = if hi[l] > EXACT && lo[l] < 1.0 - EXACT { share } else { 0.0 };
-    }
-    for (p, a) in out.iter_mut().zip(add) {
-        *p += a;
+    let rho = rho / 3.0;
+    for (l, p) in out.iter_mut().enumerate() {
+        if hi[l] > EXACT && lo[l] < 1.0 - EXACT {
+            let light = rho.x * delta[0][l] + rho.y * delta[1][l] + rho.z * delta[2][l];
+            let share = if total > 0.0 { seen[l] / total } else { hi[l] };
+            *p = p.max((light / share.max(LEAST_SEEN)) as f32);
+        }
     }
 }
 
-/// Raises `worst` (per plan patch of surface `s`, row by row) to the largest jump across
-/// its penumbra elements (their records at least `PENUMBRA_SHARE`): how far the light of
-/// an element's neighbours on either side differ, each way (`values`: per receiver; a
-/// missing neighbour counts as the element itself).
+/// Raises `worst` (per plan patch of surface `s`, row by row) to the largest record of its
+/// elements past `limit`: the contrast of a shadow's edge across one of them.
 pub(super) fn raise_at_edges(
     solver: &Solver,
     field: &Field,
-    values: &[DVec3],
-    s: usize,
-    sp: &SurfacePlan,
+    (s, sp): (usize, &SurfacePlan),
+    limit: f64,
     worst: &mut [f64],
 ) {
-    let light = |v: DVec3| v.element_sum() / 3.0;
-    let [cx, cy] = field.lattice(s);
     let per = sp.elements.map(|e| u64::from(e) << MAX_LEVEL);
     for c in field.cells(s) {
-        if solver.penumbra[c.receiver] < PENUMBRA_SHARE {
-            continue;
+        let record = f64::from(solver.penumbra[c.receiver]);
+        if record > limit {
+            let k = (c.y / per[1]) as usize * sp.patches[0] as usize + (c.x / per[0]) as usize;
+            worst[k] = worst[k].max(record);
         }
-        let here = light(values[c.receiver]);
-        let at = |x: u64, y: u64| if x < cx && y < cy { light(values[field.cell(s, x, y).receiver]) } else { here };
-        let jump = (at(c.x + c.size, c.y) - at(c.x.wrapping_sub(1), c.y))
-            .abs()
-            .max((at(c.x, c.y + c.size) - at(c.x, c.y.wrapping_sub(1))).abs());
-        let k = (c.y / per[1]) as usize * sp.patches[0] as usize + (c.x / per[0]) as usize;
-        worst[k] = worst[k].max(jump);
     }
 }
 
@@ -131,7 +128,7 @@ mod tests {
         let (cols, rows) = sm.receiver_grid();
         // The floor's (s, t) run along z and x: half an element along x.
         let half = 0.5 * FLOOR / f64::from(rows);
-        let (mut edge, mut away) = (0, 0);
+        let (mut edge, mut away, mut worst) = (0, 0, 0.0f64);
         for (i, j) in (0..rows).flat_map(|j| (0..cols).map(move |i| (i, j))) {
             let x = sm.receiver_point(i, j).x;
             let record = solver.penumbra[sm.receiver(i, j)];
@@ -142,10 +139,21 @@ mod tests {
             } else if x - 0.5 * half <= lo && hi <= x + 0.5 * half {
                 // The edge crosses its middle half: its rays (spread from 1/8 to 7/8 of it)
                 // leave from the umbra and from the light.
-                assert!(record >= PENUMBRA_SHARE, "element at x = {x}, under the edge: {record}");
+                // It records the light the lamp would have brought it unshadowed: the
+                // reflectance times the emission times the form factor from its centre to
+                // the lamp (small and far: A cos cos / (pi r^2)).
+                let p = sm.receiver_point(i, j);
+                let to_lamp = DVec3::new(0.5 * (LAMP.0 + LAMP.1), LAMP.2, 100.0) - p;
+                let cos = to_lamp.y / to_lamp.length();
+                let area = (LAMP.1 - LAMP.0) * 2.0;
+                let unshadowed = 0.5 * 100.0 * area * cos * cos / (std::f64::consts::PI * to_lamp.length_squared());
+                let error = (f64::from(record) - unshadowed) / unshadowed;
+                assert!(error.abs() < 0.01, "element at x = {x}, under the edge: {record} against {unshadowed}");
+                worst = worst.max(error.abs());
                 edge += 1;
             }
         }
+        eprintln!("penumbra x = {lo}..{hi}: {edge} elements recorded, within {:.3}% of the unshadowed light; {away} away from it without", 100.0 * worst);
         assert_eq!((edge, away), (cols as usize, (cols * (rows - 1)) as usize));
     }
 
@@ -166,7 +174,7 @@ mod tests {
         let bits = |v: &[DVec3]| v.iter().flat_map(|b| b.to_array().map(f64::to_bits)).collect::<Vec<u64>>();
         assert_eq!(bits(&with.0), bits(&without.0), "receivers");
         assert_eq!(bits(&with.1), bits(&without.1), "patches");
-        assert!(with.2.iter().filter(|&&p| p >= PENUMBRA_SHARE).count() > 100, "the blocks' shadows are recorded");
+        assert!(with.2.iter().filter(|&&p| p > 0.0).count() > 100, "the blocks' shadows are recorded");
         assert!(without.2.iter().all(|&p| p == 0.0));
     }
 
@@ -210,6 +218,15 @@ mod tests {
         let edge = edge_patches(&plan);
         assert_eq!(edge.len(), plan.surfaces[0].patches[0] as usize, "one row of patches along the edge");
         let tolerance = 1.0;
+        // The floor's mean radiosity (its elements are equal in size), against which the
+        // tolerance is taken, and the edge's contrast there.
+        let floor = &mesh.surfaces[0];
+        let range = floor.first_receiver as usize..floor.first_receiver as usize + floor.receiver_count();
+        let light: Vec<f64> =
+            solver.receiver_radiosity()[range.clone()].iter().map(|b| b.element_sum() / 3.0).collect();
+        let mean = light.iter().sum::<f64>() / light.len() as f64;
+        let contrast = solver.penumbra[range].iter().fold(0.0f32, |a, &b| a.max(b));
+        eprintln!("edge contrast {:.2} x the mean radiosity", f64::from(contrast) / mean);
         let mut wanted: Vec<(usize, usize)> = to_refine(&solver, &plan, tolerance);
         wanted.sort();
         eprintln!("with penumbrae: {wanted:?}");

@@ -50,8 +50,8 @@ pub struct Solver<'m> {
     /// Per receiver: what the last shot added (valid where it was received: on the
     /// surfaces that got light, in a coarse shot only on their patches near the shooter).
     pub(super) delta: Channels,
-    /// Per receiver: the summed shares of the emitted power of the shots its shadow rays
-    /// disagreed in (`penumbra`), recorded only while `records_penumbrae`.
+    /// Per receiver: the largest unshadowed light (the mean of its channels) of the shots
+    /// its shadow rays disagreed in (`penumbra`), recorded only while `records_penumbrae`.
     pub(super) penumbra: Vec<f32>,
     pub(super) records_penumbrae: bool,
     /// Coarse shots: per surface its coarse receivers (the centres of each patch's
@@ -284,7 +284,7 @@ impl<'m> Solver<'m> {
             rays,
             kernel: self.kernel,
             coarse: false,
-            penumbra_share: if self.records_penumbrae { penumbra::shot_share(shot, self.emitted_power) } else { 0.0 },
+            records_penumbrae: self.records_penumbrae && penumbra::records(shot, self.emitted_power),
         };
         let shot = Shot {
             prep,
@@ -296,7 +296,7 @@ impl<'m> Solver<'m> {
             },
             fine: Pass { ctx: fine, bands: &self.bands },
             coarse: coarse.then(|| Pass {
-                ctx: ShotContext { receivers: &self.coarse_surfaces, coarse: true, penumbra_share: 0.0, ..fine },
+                ctx: ShotContext { receivers: &self.coarse_surfaces, coarse: true, records_penumbrae: false, ..fine },
                 bands: &self.coarse_bands,
             }),
         };

@@ -43,7 +43,5 @@ pub(super) const COARSE_NEAR: f64 = 0.5;
 pub(super) const COARSE_NEAR_SHARE: f64 = 0.25;
 /// Unshot fractions at which an adaptive solve pauses to refine its mesh (early: shadows and the slot's light are placed; later: finer indirect light) : `cargo bench --bench gems -- written`.
 pub(super) const PAUSES: [f64; 3] = [0.3, 0.1, 0.03];
-/// Shots sending under this share of the emitted power leave the penumbra record as it is (most of a solve's shots; recording costs a little in each): `cargo bench --bench gems -- elements`.
-pub(super) const PENUMBRA_SHOT: f32 = 0.003;
-/// A receiver whose shadow rays disagreed in recorded shots sending at least this share of the emitted power, summed, is in a penumbra the adaptive solve refines at: `cargo bench --bench gems -- written`.
-pub(super) const PENUMBRA_SHARE: f32 = 0.05;
+/// Shots sending at least this share of the emitted power record penumbrae, which the adaptive solve refines at (direct light and the largest reflections; lower, faint indirect shadows cost elements and no accuracy): `cargo bench --bench gems -- written`.
+pub(super) const PENUMBRA_SHOT: f32 = 0.02;
