@@ -13,9 +13,9 @@ pub fn long_scene() -> String {
     scene("cornell.gn").replace("set walls 16", "set walls 24").replace("threshold 0.01", "threshold 0.004 mesh fixed")
 }
 
-/// A solve that runs until cancelled (a fine mesh, a tiny threshold).
+/// A solve that runs until cancelled (a fine mesh of the user's, a tiny threshold).
 pub fn endless_scene() -> String {
-    scene("cornell.gn").replace("set walls 16", "set walls 40").replace("threshold 0.01", "threshold 0.000001")
+    scene("cornell.gn").replace("set walls 16", "set walls 40").replace("threshold 0.01", "threshold 0.000001 mesh fixed")
 }
 
 /// A fresh, empty directory under the system's temporary directory.
