@@ -15,7 +15,9 @@ pub fn long_scene() -> String {
 
 /// A solve that runs until cancelled (a fine mesh of the user's, a tiny threshold).
 pub fn endless_scene() -> String {
-    scene("cornell.gn").replace("set walls 16", "set walls 40").replace("threshold 0.01", "threshold 0.000001 mesh fixed")
+    scene("cornell.gn")
+        .replace("set walls 16", "set walls 40")
+        .replace("threshold 0.01", "threshold 0.000001 mesh fixed")
 }
 
 /// A fresh, empty directory under the system's temporary directory.
