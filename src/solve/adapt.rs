@@ -88,10 +88,10 @@ impl Run<'_> {
 const DARK: f64 = 0.1;
 
 /// The plan patches (surface, row-major patch) to refine, worst first: those holding an
-/// element whose light bends across it (its neighbours' mean on either side, less its
-/// own, doubled) by more than `tolerance` times the scene's mean radiosity (the mean of
-/// the three channels, over its reflecting surfaces by area), or an element a shadow's
-/// edge of more than that contrast crosses (`penumbra::raise_at_edges`).
+/// element whose light bends across it (its neighbours' sum less twice its own, either
+/// way) by more than `tolerance` times its surface's mean radiosity (the mean of the three
+/// channels, by area; at least `DARK` times the scene's), or an element a shadow's edge
+/// of more than that contrast crosses (`penumbra::raise_at_edges`).
 pub(super) fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(usize, usize)> {
     let mesh = solver.mesh();
     let values = solver.receiver_radiosity();
@@ -135,6 +135,8 @@ pub(super) fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(us
             let k = (c.y / per[1]) as usize * sp.patches[0] as usize + (c.x / per[0]) as usize;
             worst[k] = worst[k].max(differ);
         }
+        // An edge across an element shows in the second difference as only about half
+        // its contrast, so the penumbra rule catches edges the bend rule misses.
         penumbra::raise_at_edges(solver, &field, (s, sp), limit, &mut worst);
         for (k, &w) in worst.iter().enumerate() {
             if w > limit && sp.levels[k] < MAX_LEVEL {
