@@ -366,7 +366,7 @@ fn mesh_cases() -> Vec<Case> {
             render("tolerance 0"),
             6,
             25,
-            "tolerance is a fraction of the scene's mean radiosity, in (0, 1]; found 0",
+            "tolerance is a fraction of a surface's mean radiosity, in (0, 1]; found 0",
         ),
         case("tolerance over 1", render("tolerance 1.5"), 6, 25, "in (0, 1]; found 1.5"),
         case("tolerance not a number", render("tolerance fine"), 6, 25, "expected a number, found `fine`"),

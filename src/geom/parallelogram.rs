@@ -30,8 +30,13 @@ impl Parallelogram {
     /// Returns `None` if degenerate (collinear or coincident points) or if
     /// any input or derived quantity is not finite.
     pub fn new(p0: DVec3, p1: DVec3, p2: DVec3) -> Option<Self> {
-        let edge_s = p1 - p0;
-        let edge_t = p2 - p0;
+        Parallelogram::from_edges(p0, p1 - p0, p2 - p0)
+    }
+
+    /// The parallelogram `origin + s edge_s + t edge_t`, `s, t` in `[0, 1]`, under the
+    /// same checks as [`Parallelogram::new`]. A part of another cut by scaling its edges
+    /// keeps its shape exactly, however small (no corner is rounded to a neighbour).
+    pub fn from_edges(p0: DVec3, edge_s: DVec3, edge_t: DVec3) -> Option<Self> {
         let cross = edge_s.cross(edge_t);
         let area = cross.length();
         let scale = edge_s.length() * edge_t.length();

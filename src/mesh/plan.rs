@@ -245,33 +245,36 @@ impl Plan {
         let mut total = self.element_count();
         let mut raised = 0;
         for &(s, k) in wanted {
-            let plan = &self.surfaces[s];
-            if plan.levels[k] >= MAX_LEVEL {
+            let plan = &mut self.surfaces[s];
+            if plan.levels[k] >= MAX_LEVEL || total + 3 * plan.patch_elements(k) > budget {
                 continue;
             }
-            // The patch and every neighbour it would leave two levels below.
-            let mut raise = vec![k];
+            // The patch and every neighbour it would leave two levels below, as (patch,
+            // new level) pairs: the cascade touches a few patches, not the surface.
+            let mut raise = vec![(k, plan.levels[k] + 1)];
+            let level_of = |raise: &[(usize, u8)], p: usize| {
+                raise.iter().find(|(q, _)| *q == p).map_or(plan.levels[p], |&(_, l)| l)
+            };
             let mut next = 0;
-            let mut levels = plan.levels.clone();
-            levels[k] += 1;
             while next < raise.len() {
-                let at = raise[next];
+                let (at, level) = raise[next];
                 next += 1;
                 for n in plan.neighbours(at) {
-                    if levels[at] > levels[n] + 1 {
-                        levels[n] += 1;
-                        raise.push(n);
+                    let theirs = level_of(&raise, n);
+                    if level > theirs + 1 {
+                        raise.push((n, theirs + 1));
                     }
                 }
             }
-            let before: u64 = raise.iter().map(|&p| plan.patch_elements(p)).sum();
-            let after = before * 4;
-            if total - before + after > budget {
+            let added: u64 = raise.iter().map(|&(p, _)| 3 * plan.patch_elements(p)).sum();
+            if total + added > budget {
                 continue;
             }
-            total = total - before + after;
+            total += added;
             raised += raise.len();
-            self.surfaces[s].levels = levels;
+            for (p, level) in raise {
+                plan.levels[p] = level;
+            }
         }
         raised
     }
@@ -325,18 +328,17 @@ impl Mesh {
                     while j + h < pv && (i..i + w).all(|x| free(x, j + h, &owner)) {
                         h += 1;
                     }
+                    let (s0, t0) = (f64::from(i) / f64::from(pu), f64::from(j) / f64::from(pv));
+                    let (ws, ht) = (f64::from(w) / f64::from(pu), f64::from(h) / f64::from(pv));
+                    // Scaled edges of a valid surface make a valid piece, however small.
+                    let shape = Parallelogram::from_edges(whole.point(s0, t0), whole.edge_s * ws, whole.edge_t * ht)
+                        .unwrap_or(whole);
                     let piece = mesh.surfaces.len() as u32;
                     for y in j..j + h {
                         for x in i..i + w {
                             owner[(y * pu + x) as usize] = piece;
                         }
                     }
-                    let (s0, t0) = (f64::from(i) / f64::from(pu), f64::from(j) / f64::from(pv));
-                    let (s1, t1) = (f64::from(i + w) / f64::from(pu), f64::from(j + h) / f64::from(pv));
-                    let corner = |s: f64, t: f64| whole.point(s, t);
-                    let Some(shape) = Parallelogram::new(corner(s0, t0), corner(s1, t0), corner(s0, t1)) else {
-                        continue;
-                    };
                     let elements = sp.elements.map(|e| e << level);
                     let sm = SurfaceMesh {
                         shape,
@@ -439,6 +441,33 @@ mod tests {
                     assert_eq!(local, (i - sm.piece.first[0], j - sm.piece.first[1]));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn pieces_smaller_than_the_coordinates_resolve_are_kept_not_dropped() {
+        // Patches 2e-11 wide at x = 1e6, below the spacing of f64 there: each piece is cut
+        // from the surface's scaled edges, so the raised patch keeps its own piece.
+        let src = "gn_material grey radiosity reflect 0.5 0.5 0.5 shade gouraud\n\
+            gn_material lamp radiosity reflect 0 0 0 emission 100 100 100\n\
+            gn_model lamp recsurface {{999999.999998 -0.6 0} {999999.999998 -0.6 1} {1000000 -0.6 0}} \
+            subdivide 1 1 elements 1 1 material lamp\n\
+            gn_model floor recsurface {{999999.999998 0 0} {1000000 0 0} {999999.999998 0 1}} \
+            subdivide 100000 1 elements 1 1 material grey\n\
+            gn_model lid recsurface {{999999.999998 -0.3 0} {999999.999998 -0.3 1} {1000000 -0.3 0}} \
+            subdivide 1 1 elements 1 1 material grey\n\
+            gn_camera main eye 999999 0.5 0.5 lookat 1000000 -0.3 0.5 up 0 0 1\n\
+            gn_render main budget 100005\n";
+        let scene = Scene::from_script(src, &Limits::default()).unwrap();
+        let mut plan = Plan::automatic(&scene);
+        plan.refine(&[(1, 500)], u64::MAX);
+        assert_eq!(plan.surfaces[1].levels[500], 1);
+        let mesh = Mesh::from_plan(&scene, &plan);
+        assert_eq!(mesh.element_count() as u64, plan.element_count());
+        for (i, &piece) in mesh.plan.as_ref().unwrap().piece_of_patch[1].iter().enumerate() {
+            let sm = &mesh.surfaces[piece as usize];
+            assert_eq!(sm.piece.surface, 1);
+            assert!((sm.piece.first[0]..sm.piece.first[0] + sm.u).contains(&(i as u32)), "patch {i}");
         }
     }
 }

@@ -184,8 +184,10 @@ pub struct SolveSettings {
     pub relaxation: f64,
     /// How the solver meshes the scene (`gn_render ... mesh adaptive|fixed`).
     pub mesh: MeshMode,
-    /// With `mesh adaptive`: an element's patch is refined where neighbouring elements'
-    /// radiosities differ by more than this fraction of the scene's mean radiosity. In (0, 1].
+    /// With `mesh adaptive`: an element's patch is refined where the light bends across
+    /// it (its neighbours' sum less twice its own), or a shadow's edge crossing it has a
+    /// contrast, of more than this fraction of its surface's mean radiosity (at least a
+    /// tenth of the scene's). In (0, 1].
     pub tolerance: f64,
     /// With `mesh adaptive`: the most elements the mesh may have in all: the script's
     /// `budget` (at least 1), else [`Limits::max_elements`] (capped at 2^29).

@@ -73,7 +73,7 @@ fn mesh_settings(r: &RenderDecl, max_elements: u64, errors: &mut Vec<Diagnostic>
             errors.push(
                 Diagnostic::new(
                     t.span,
-                    format!("tolerance is a fraction of the scene's mean radiosity, in (0, 1]; found {}", t.value),
+                    format!("tolerance is a fraction of a surface's mean radiosity, in (0, 1]; found {}", t.value),
                 )
                 .with_help("elements are refined where their light bends by more than this share of their surface's mean; the default is 0.5"),
             );
