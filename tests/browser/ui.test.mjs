@@ -84,8 +84,13 @@ test('cornell.gn: progress, intermediate frames, the final image and its PNG', a
   await page.waitForFunction(() => document.querySelector('#script').value.includes('output cornell.png'));
   const original = fs.readFileSync(path.join(SCENES, 'cornell.gn'), 'utf8');
   assert.equal(await page.inputValue('#script'), original);
-  // Edit the script in the editor: a frame every 20 shots (the solve takes a few hundred).
-  const script = (await page.inputValue('#script')).replace(/^(gn_camera .*)$/m, '$1 iteration 20');
+  // Edit the script in the editor: a frame every 20 shots, on the user's mesh (a solve of
+  // a few seconds, long enough for the progress bar and plot to move; the solver's own
+  // mesh solves the box in a fraction of a second).
+  const script = (await page.inputValue('#script'))
+    .replace(/^(gn_camera .*)$/m, '$1 iteration 20')
+    .replace('set walls 16', 'set walls 24')
+    .replace('threshold 0.01', 'threshold 0.01 mesh fixed');
   assert.notEqual(script, original);
   await setScript(script);
 
