@@ -1,10 +1,9 @@
 //! `gn_render`'s options -> `SolveSettings`: the stopping rule, overshooting, and the
 //! adaptive mesh's mode, tolerance and element budget (bounded by `Limits::max_elements`).
 
-use super::validate::MAX_ELEMENTS;
+use super::validate::{unknown_choice, MAX_ELEMENTS};
 use super::{Limits, MeshMode, SolveSettings};
 use crate::gn::ast::RenderDecl;
-use crate::gn::diag::{nearest, shown};
 use crate::gn::Diagnostic;
 
 /// The solve settings `r` asks for (with 4 shadow rays: the camera sets them), or its errors.
@@ -59,12 +58,7 @@ fn mesh_settings(r: &RenderDecl, max_elements: u64, errors: &mut Vec<Diagnostic>
         Some("fixed") => MeshMode::Fixed,
         Some(other) => {
             let span = r.mesh().map_or(r.span, |m| m.span);
-            let mut d =
-                Diagnostic::new(span, format!("unknown mesh `{}`: expected `adaptive` or `fixed`", shown(other)));
-            if let Some(k) = nearest(other, &["adaptive", "fixed"]) {
-                d = d.with_help(format!("did you mean `{k}`?"));
-            }
-            errors.push(d);
+            errors.push(unknown_choice(span, "mesh", other, ["adaptive", "fixed"]));
             MeshMode::Adaptive
         }
     };

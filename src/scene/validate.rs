@@ -282,12 +282,7 @@ impl<'s> Validator<'s> {
             Some("gouraud") => Shade::Gouraud,
             Some(other) => {
                 let span = m.shade().map_or(m.span, |s| s.span);
-                let mut d =
-                    Diagnostic::new(span, format!("unknown shading `{}`: expected `gouraud` or `flat`", shown(other)));
-                if let Some(k) = nearest(other, &["gouraud", "flat"]) {
-                    d = d.with_help(format!("did you mean `{k}`?"));
-                }
-                self.errors.push(d);
+                self.errors.push(unknown_choice(span, "shading", other, ["gouraud", "flat"]));
                 Shade::Flat
             }
         };
@@ -354,14 +349,7 @@ impl<'s> Validator<'s> {
             Some("vertices") => true,
             Some(other) => {
                 let span = m.receivers().map_or(m.span, |r| r.span);
-                let mut d = Diagnostic::new(
-                    span,
-                    format!("unknown receivers `{}`: expected `centres` or `vertices`", shown(other)),
-                );
-                if let Some(k) = nearest(other, &["centres", "vertices"]) {
-                    d = d.with_help(format!("did you mean `{k}`?"));
-                }
-                self.errors.push(d);
+                self.errors.push(unknown_choice(span, "receivers", other, ["centres", "vertices"]));
                 false
             }
         };
@@ -534,5 +522,15 @@ impl<'s> Validator<'s> {
                 exposure,
             })
             .map(|cam| (cam, shadows as u8))
+    }
+}
+
+/// The error for a name option's unknown value (`what` the option's noun, `found` the
+/// word given, `choices` the two it takes), with the nearest choice as a suggestion.
+pub(super) fn unknown_choice(span: Span, what: &str, found: &str, [a, b]: [&str; 2]) -> Diagnostic {
+    let d = Diagnostic::new(span, format!("unknown {what} `{}`: expected `{a}` or `{b}`", shown(found)));
+    match nearest(found, &[a, b]) {
+        Some(k) => d.with_help(format!("did you mean `{k}`?")),
+        None => d,
     }
 }
