@@ -832,7 +832,7 @@ fn solve_adaptive(scene: &Scene, runs: usize) -> Run {
         .surfaces
         .iter()
         .enumerate()
-        .map(|(k, s)| (s.name.clone(), mesh.scene_surface_mean(k, &solution.radiosity).element_sum() / 3.0))
+        .map(|(k, s)| (s.name.clone(), mesh.surface_mean(k, &solution.radiosity).element_sum() / 3.0))
         .collect();
     Run { patches: mesh.patch_count(), elements: mesh.element_count(), solution, means }
 }

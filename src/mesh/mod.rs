@@ -381,18 +381,10 @@ impl Mesh {
         self.patch_center.len()
     }
 
-    /// The area-weighted mean over surface `s`'s patches of `per_patch` (a value per
-    /// patch of the mesh, such as radiosity).
+    /// The area-weighted mean over scene surface `s` of `per_patch` (a value per patch of
+    /// the mesh, such as radiosity): over its pieces in a planned mesh, over surface `s`'s
+    /// own patches in an unplanned one.
     pub fn surface_mean(&self, s: usize, per_patch: &[DVec3]) -> DVec3 {
-        let sm = &self.surfaces[s];
-        let patches = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();
-        let area: f64 = patches.clone().map(|p| self.patch_area[p]).sum();
-        patches.fold(DVec3::ZERO, |sum, p| sum + per_patch[p] * self.patch_area[p]) / area
-    }
-
-    /// The area-weighted mean over scene surface `s`'s pieces (in an unplanned mesh,
-    /// surface `s` itself) of `per_patch`.
-    pub fn scene_surface_mean(&self, s: usize, per_patch: &[DVec3]) -> DVec3 {
         let (mut sum, mut area) = (DVec3::ZERO, 0.0);
         for sm in self.surfaces.iter().filter(|sm| sm.piece.surface as usize == s) {
             let patches = sm.first_patch as usize..sm.first_patch as usize + sm.patch_count();

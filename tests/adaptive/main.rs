@@ -83,7 +83,7 @@ impl Own {
     /// Every scene surface's area-weighted mean radiosity.
     pub fn means(&self) -> Vec<DVec3> {
         let surfaces = self.mesh.scene_surface_count();
-        (0..surfaces).map(|s| self.mesh.scene_surface_mean(s, &self.solution.radiosity)).collect()
+        (0..surfaces).map(|s| self.mesh.surface_mean(s, &self.solution.radiosity)).collect()
     }
 
     /// sum(A B) over the mesh, per channel.
