@@ -21,6 +21,7 @@
 
 pub mod field;
 pub mod plan;
+pub mod triangle_groups;
 pub mod triangles;
 
 use glam::DVec3;

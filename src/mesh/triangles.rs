@@ -45,6 +45,8 @@ pub struct Triangles {
     /// Per group: its box and longest side.
     pub group_bounds: Vec<Aabb>,
     pub group_size: Vec<f64>,
+    /// The tree over the groups (`group_nodes`).
+    pub(super) nodes: Vec<super::triangle_groups::GroupNode>,
     /// The patches for ray tests (primitive k is patch k).
     bvh: Option<TriangleBvh>,
 }
@@ -59,60 +61,11 @@ impl Triangles {
             MeshMode::Adaptive => Some(super::plan::scene_size(scene) / super::plan::ELEMENTS_ACROSS_SCENE),
         };
         let mut t = Triangles::new(scene, element);
-        t.make_groups(element.map(|e| e * super::plan::ELEMENTS_PER_PATCH));
+        let emits: Vec<bool> = (0..t.patch_count())
+            .map(|p| scene.materials[t.material[t.patch_mesh[p] as usize] as usize].emission.max_element() > 0.0)
+            .collect();
+        t.make_groups(element.map(|e| e * super::plan::ELEMENTS_PER_PATCH), &|p| emits[p]);
         t
-    }
-
-    /// Groups the patches: with a `cell` size, every patch at least half a cell long
-    /// alone, the others by the cell of a grid of that size holding their centroid; with
-    /// none, every patch alone (the user's mesh: each triangle shoots).
-    pub fn make_groups(&mut self, cell: Option<f64>) {
-        let n = self.patch_count();
-        let mut keyed: Vec<((i64, i64, i64), u32)> = Vec::with_capacity(n);
-        let mut alone = Vec::new();
-        for p in 0..n {
-            match cell {
-                Some(c) if c > 0.0 && self.patch_size(p) < 0.5 * c => {
-                    let k = ((self.corners[p][0] + self.corners[p][1] + self.corners[p][2]) / (3.0 * c)).floor();
-                    keyed.push(((k.x as i64, k.y as i64, k.z as i64), p as u32));
-                }
-                _ => alone.push(p as u32),
-            }
-        }
-        keyed.sort_unstable();
-        self.group_start = vec![0];
-        self.group_patches = Vec::with_capacity(n);
-        for p in alone {
-            self.group_patches.push(p);
-            self.group_start.push(self.group_patches.len() as u32);
-        }
-        for run in keyed.chunk_by(|a, b| a.0 == b.0) {
-            self.group_patches.extend(run.iter().map(|&(_, p)| p));
-            self.group_start.push(self.group_patches.len() as u32);
-        }
-        self.patch_group = vec![0; n];
-        self.group_bounds = Vec::with_capacity(self.group_count());
-        self.group_size = Vec::with_capacity(self.group_count());
-        for g in 0..self.group_count() {
-            let mut b = Aabb::EMPTY;
-            for k in self.group_start[g] as usize..self.group_start[g + 1] as usize {
-                let p = self.group_patches[k] as usize;
-                self.patch_group[p] = g as u32;
-                b = self.corners[p].iter().fold(b, |b, &c| b.grow(c));
-            }
-            self.group_bounds.push(b);
-            self.group_size.push(b.extent().max_element());
-        }
-        self.patch_class = self.normal.iter().map(|&n| direction_class(n)).collect();
-    }
-
-    pub fn group_count(&self) -> usize {
-        self.group_start.len().saturating_sub(1)
-    }
-
-    /// Group `g`'s patches.
-    pub fn group(&self, g: usize) -> &[u32] {
-        &self.group_patches[self.group_start[g] as usize..self.group_start[g + 1] as usize]
     }
 
     /// The triangles of `scene`, each split until its longest edge is at most about
@@ -240,6 +193,12 @@ impl Triangles {
     pub fn blocks_but(&self, ray: &Ray, passes: impl Fn(usize) -> bool) -> bool {
         const T_EPS: f64 = 1e-9;
         self.bvh.as_ref().is_some_and(|b| b.any_hit(ray, T_EPS, 1.0 - T_EPS, passes).is_some())
+    }
+
+    /// As `blocks_but`, for the segment's part up to `end` (in units of `ray.dir`).
+    pub fn blocks_until(&self, ray: &Ray, end: f64, passes: impl Fn(usize) -> bool) -> bool {
+        const T_EPS: f64 = 1e-9;
+        self.bvh.as_ref().is_some_and(|b| b.any_hit(ray, T_EPS, end - T_EPS, passes).is_some())
     }
 
     /// Whether some triangle's box overlaps `query`.

@@ -39,7 +39,6 @@ impl Solver<'_> {
                 1.0
             }
         };
-        let fine = patches.iter().any(|&p| self.triangles.emission[p as usize].max_element() > 0.0);
         let coarse = super::coarse::is_coarse_shot(mesh, self.unshot_fraction());
         let near = if coarse { COARSE_SHOT_NEAR } else { NEAR };
         let mut updates = 0;
@@ -54,12 +53,26 @@ impl Solver<'_> {
                 let place =
                     ShooterPlace { surface: None, shape, corners: [c[0], c[1], c[2], c[2]], normal: tris.normal[p] };
                 updates += self.receive(&place, coarse);
-                updates += self.triangles_receive_shooter(&place, fine, Some(g));
+                updates += self.triangles_receive_shooter(&place, Some(g));
             }
         } else {
             let weights: Vec<f64> =
                 patches.iter().map(|&p| omega(p as usize, &self.triangles.reflect, self.relaxation)).collect();
             let squares = squares(tris, &self.triangles.unshot, g, &weights);
+            // Near receivers see each patch on its own.
+            let patch_emitters: Vec<Emitter> = patches
+                .iter()
+                .zip(&weights)
+                .map(|(&p, &w)| {
+                    let (p, c) = (p as usize, tris.corners[p as usize]);
+                    Emitter {
+                        shape: [c[0], c[1], c[2], c[2], c[2], c[2]],
+                        len: 3,
+                        normal: tris.normal[p],
+                        power: w * self.triangles.unshot[p],
+                    }
+                })
+                .collect();
             // What the group keeps is set before it receives: its own patches see its
             // squares too, and what they get of them is new unshot light.
             self.triangles.shot(tris, g, self.relaxation);
@@ -80,7 +93,8 @@ impl Solver<'_> {
             let b = tris.group_bounds[g];
             let source = Source {
                 far: &emitters,
-                near: &emitters,
+                near: &patch_emitters,
+                near_apart: true,
                 center: b.centroid(),
                 size: tris.group_size[g],
                 bounds: b,
@@ -88,10 +102,18 @@ impl Solver<'_> {
                 weights: &shares,
                 group: Some(g),
                 surface: None,
-                fine,
+                plane: None,
             };
-            updates +=
-                triangles::receive(mesh, &self.occluders, &mut self.triangles, &source, self.shadow_rays, self.scale);
+            let roulette = self.roulette();
+            updates += triangles::receive(
+                mesh,
+                &self.occluders,
+                &mut self.triangles,
+                &source,
+                self.shadow_rays,
+                self.scale,
+                roulette,
+            );
         }
         updates
     }
@@ -122,7 +144,7 @@ impl Solver<'_> {
 
     /// The shot of `self.shooter` (a patch or a triangle, at `place`) onto the triangle
     /// elements: receivers far from it see it whole, nearer ones its finest blocks.
-    pub(super) fn triangles_receive_shooter(&mut self, place: &ShooterPlace, fine: bool, group: Option<usize>) -> u64 {
+    pub(super) fn triangles_receive_shooter(&mut self, place: &ShooterPlace, group: Option<usize>) -> u64 {
         if self.mesh.triangles.is_empty() {
             return 0;
         }
@@ -134,6 +156,7 @@ impl Solver<'_> {
         let source = Source {
             far: &far,
             near: &near,
+            near_apart: false,
             center: shot.blocks[0].center,
             size: shot.blocks[0].size,
             bounds: shot.bounds,
@@ -141,10 +164,10 @@ impl Solver<'_> {
             weights: &shot.weights[..count],
             group,
             surface: place.surface,
-            fine,
+            plane: Some((place.corners[0], place.normal)),
         };
-        let mesh = self.mesh;
-        triangles::receive(mesh, &self.occluders, &mut self.triangles, &source, self.shadow_rays, self.scale)
+        let (mesh, roulette) = (self.mesh, self.roulette());
+        triangles::receive(mesh, &self.occluders, &mut self.triangles, &source, self.shadow_rays, self.scale, roulette)
     }
 }
 

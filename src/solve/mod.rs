@@ -64,6 +64,7 @@ mod shooter;
 mod solver;
 mod straddle;
 mod surfaces;
+mod sweep;
 mod tile;
 mod triangles;
 mod tuning;

@@ -21,8 +21,8 @@ use super::receiving::{Receiving, ReceivingContext};
 use super::schedule::{bands_over, run_surfaces, Band, Channels, ChannelsMut, Pass, PassSlices, Shot, ShotSlices};
 use super::shooter::Shooter;
 use super::surfaces::{scene_scale, starting_light, surface_infos, StartingLight, SurfaceInfo};
-use super::triangles::TriangleLight;
-use super::tuning::{COARSE_SHOT_NEAR, NEAR, PATCH_CHUNK};
+use super::triangles::{Roulette, TriangleLight};
+use super::tuning::{COARSE_SHOT_NEAR, LARGE_MESH, NEAR, PATCH_CHUNK, ROULETTE_QUANTA};
 use super::visibility::Occluders;
 use crate::geom::Parallelogram;
 use crate::mesh::{Mesh, SurfaceMesh};
@@ -96,7 +96,7 @@ impl<'m> Solver<'m> {
         let emission: Vec<DVec3> = (0..n).map(|p| material_of(p).emission).collect();
         let rays = scene.solve.shadow_rays;
         let mut surfaces = surface_infos(scene, mesh);
-        let scale = scene_scale(&surfaces);
+        let scale = scene_scale(&surfaces, &mesh.triangles);
         let occluders = Occluders::new(mesh);
         let coarse_surfaces = coarse_grid(mesh);
         for (r, info) in surfaces.iter_mut().enumerate() {
@@ -254,6 +254,7 @@ impl<'m> Solver<'m> {
     /// past their count triangle patch `shooter - mesh.patch_count()`.
     pub fn shoot(&mut self, shooter: usize) {
         let updates = match shooter.checked_sub(self.mesh.patch_count()) {
+            Some(g) if self.sweeps() && !self.triangles.emission_unshot[g] => self.sweep(),
             Some(g) => self.shoot_group(g),
             None => self.shoot_patch(shooter),
         };
@@ -273,8 +274,7 @@ impl<'m> Solver<'m> {
         let surface = self.mesh.patch_surface[shooter] as usize;
         self.shooter.near = if coarse { COARSE_SHOT_NEAR } else { NEAR };
         let mut updates = self.receive(&place, coarse);
-        let fine = self.emission[shooter].max_element() > 0.0;
-        updates += self.triangles_receive_shooter(&place, fine, None);
+        updates += self.triangles_receive_shooter(&place, None);
         // The shooter keeps what it overshot (negative unshot radiosity, taken back by
         // later shots).
         let sm = &self.mesh.surfaces[surface];
@@ -288,6 +288,16 @@ impl<'m> Solver<'m> {
         self.unshot[shooter] *= 1.0 - omega;
         self.patch_power[shooter] *= (1.0 - omega).abs();
         updates
+    }
+
+    /// The current shot's roulette on the triangles (`triangles::Roulette`): with at
+    /// least `LARGE_MESH` triangle elements light comes in quanta of the emitted power
+    /// over `ROULETTE_QUANTA` per element; smaller meshes get every shot exactly.
+    pub(super) fn roulette(&self) -> Roulette {
+        let elements = self.mesh.triangles.element_count();
+        let quantum =
+            if elements >= LARGE_MESH { self.emitted_power / (ROULETTE_QUANTA * elements as f64) } else { 0.0 };
+        Roulette { quantum, seed: self.shots }
     }
 
     /// Fills `self.shooter` for patch `shooter`, sending `omega` times its unshot light.

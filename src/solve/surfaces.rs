@@ -93,10 +93,16 @@ pub(super) fn surface_infos(scene: &Scene, mesh: &Mesh) -> Vec<SurfaceInfo> {
         .collect()
 }
 
-/// The scene's size, for relative tolerances: the larger of the surfaces' extent and their
-/// farthest coordinate from the origin.
-pub(super) fn scene_scale(surfaces: &[SurfaceInfo]) -> f64 {
-    let bounds = surfaces.iter().fold(Aabb::EMPTY, |b, info| b.union(info.bounds));
+/// The scene's size, for relative tolerances: the larger of the extent of its surfaces and
+/// triangles and their farthest coordinate from the origin (1 for an empty scene).
+pub(super) fn scene_scale(surfaces: &[SurfaceInfo], tris: &crate::mesh::Triangles) -> f64 {
+    let mut bounds = surfaces.iter().fold(Aabb::EMPTY, |b, info| b.union(info.bounds));
+    if let Some(root) = tris.group_nodes().first() {
+        bounds = bounds.union(root.bounds);
+    }
+    if bounds.is_empty() {
+        return 1.0;
+    }
     bounds.extent().max_element().max(bounds.min.abs().max(bounds.max.abs()).max_element())
 }
 

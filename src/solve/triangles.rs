@@ -11,9 +11,10 @@ use rayon::prelude::*;
 
 use super::formfactor::point_to_polygon;
 use super::shooter::{Block, Shooter};
-use super::tuning::{MAX_LEVEL, NEAR};
+use super::tuning::{FLUX_MARGIN, MAX_LEVEL, NEAR, OCCLUDED_KEEP};
 use super::visibility::{self, Occluders};
 use crate::geom::{Aabb, Ray};
+use crate::mesh::triangle_groups::GroupNode;
 use crate::mesh::triangles::{elements_of, index_at, longest_edge, sub_triangle};
 use crate::mesh::{Mesh, Triangles};
 use crate::scene::Scene;
@@ -31,12 +32,10 @@ pub(super) struct TriangleLight {
     /// Per element: radiosity and unshot radiosity.
     pub(super) element_radiosity: Vec<DVec3>,
     pub(super) element_unshot: Vec<DVec3>,
-    /// Per group: its patches' unshot power (a group shoots whole).
+    /// Per group: its patches' unshot power (a group shoots whole), and whether it has
+    /// emitted light not yet shot (which it shoots element by element, not in a sweep).
     pub(super) group_power: Vec<f64>,
-    /// A shot's per group reception and per element increments (kept from shot to shot:
-    /// no allocation once grown).
-    reception: Vec<Reception>,
-    increments: Vec<DVec3>,
+    pub(super) emission_unshot: Vec<bool>,
 }
 
 impl TriangleLight {
@@ -49,8 +48,9 @@ impl TriangleLight {
         let element_radiosity: Vec<DVec3> = tris.element_patch.iter().map(|&p| emission[p as usize]).collect();
         let mut light = TriangleLight {
             group_power: Vec::new(),
-            reception: Vec::new(),
-            increments: Vec::new(),
+            emission_unshot: (0..tris.group_count())
+                .map(|g| tris.group(g).iter().any(|&p| emission[p as usize].max_element() > 0.0))
+                .collect(),
             radiosity: emission.clone(),
             unshot: emission.clone(),
             power,
@@ -81,6 +81,17 @@ impl TriangleLight {
             self.power[p] *= (1.0 - omega).abs();
         }
         self.group_power[g] = tris.group(g).iter().map(|&p| self.power[p as usize]).sum();
+        self.emission_unshot[g] = false;
+    }
+
+    /// Patch `p`'s radiosity, unshot radiosity and unshot power from its elements'.
+    pub(super) fn refresh_patch(&mut self, tris: &Triangles, p: usize) {
+        let range = tris.elements(p);
+        let n = range.len() as f64;
+        self.radiosity[p] = self.element_radiosity[range.clone()].iter().copied().sum::<DVec3>() / n;
+        self.unshot[p] = self.element_unshot[range.clone()].iter().copied().sum::<DVec3>() / n;
+        self.power[p] =
+            self.element_unshot[range].iter().map(|u| u.abs().element_sum()).sum::<f64>() / n * tris.area[p];
     }
 
     /// Every group's unshot power from its patches'.
@@ -208,36 +219,40 @@ pub(super) struct Source<'a> {
     /// whole), and what a nearer one sees.
     pub(super) far: &'a [Emitter],
     pub(super) near: &'a [Emitter],
+    /// Whether a near receiver traces a ray to each near emitter's centroid on its own
+    /// (a group's patches, which may hide one another) instead of to the shared targets.
+    pub(super) near_apart: bool,
     pub(super) center: DVec3,
     pub(super) size: f64,
     pub(super) bounds: Aabb,
     /// Where its rays aim, and each target's weight.
     pub(super) targets: &'a [DVec3],
     pub(super) weights: &'a [f64],
-    /// The triangle group shooting: its triangles do not block its rays (a cluster
-    /// shoots from points among them; its own patches receive its light like any other's).
+    /// The triangle group shooting: its triangles do not block the rays to the targets
+    /// (a cluster shoots from points among them).
     pub(super) group: Option<usize>,
     /// The parallelogram surface shooting: its rays' far end is on it.
     pub(super) surface: Option<usize>,
-    /// Every group is received element by element (the shooter emits: direct light).
-    pub(super) fine: bool,
+    /// A point and the front normal of the plane the shooter lies in, if it is flat:
+    /// receivers wholly behind it get nothing.
+    pub(super) plane: Option<(DVec3, DVec3)>,
 }
 
-/// How a group receives a shot.
+/// Russian roulette on the tree over the groups (`Triangles::group_nodes`): a node that
+/// can get at most less than `quantum` of the shot's flux (by its box's solid angle
+/// from the shooter's box) is passed over, but with probability bound / quantum, when
+/// it takes quantum / bound times its light. The expected light is the exact one; a shot
+/// costs about its flux over `quantum`, not the scene's size. A quantum of 0 plays none.
 #[derive(Clone, Copy, Debug)]
-enum Reception {
-    /// Nothing reaches it.
-    Dark,
-    /// Each element on its own.
-    Fine,
-    /// Each element the light at its direction class's sample (a group far from a shot
-    /// of reflected light).
-    Coarse([DVec3; 6]),
+pub(super) struct Roulette {
+    pub(super) quantum: f64,
+    /// The shot's seed: the draws are a hash of it and the node (any thread count draws alike).
+    pub(super) seed: u64,
 }
 
-/// The shot of `source` onto every triangle element: adds each element's increment to
-/// its radiosity and unshot radiosity and updates the patches' means and powers and the
-/// groups' powers. Returns the elements that got light.
+/// The shot of `source` onto the triangle elements: adds each element's increment to
+/// its radiosity and unshot radiosity and updates its patch's means and power and its
+/// group's power. Returns the elements that got light.
 pub(super) fn receive(
     mesh: &Mesh,
     occluders: &Occluders,
@@ -245,49 +260,72 @@ pub(super) fn receive(
     source: &Source,
     rays: u8,
     scale: f64,
+    roulette: Roulette,
 ) -> u64 {
     let tris = &mesh.triangles;
-    if tris.is_empty() || !source.far.iter().chain(source.near).any(|b| b.power.abs().max_element() > 0.0) {
+    let flux: f64 = source.far.iter().map(|b| b.power.abs().element_sum() * polygon_area(b.shape())).sum();
+    if tris.group_nodes().is_empty() || flux.is_nan() || flux <= 0.0 {
         return 0;
     }
-    let (mut reception, mut increments) = (std::mem::take(&mut light.reception), std::mem::take(&mut light.increments));
     let ctx = Ctx { mesh, occluders, light, source, rays, scale };
-    (0..tris.group_count()).into_par_iter().map(|g| ctx.reception(g)).collect_into_vec(&mut reception);
-    (0..tris.element_count())
-        .into_par_iter()
-        .with_min_len(256)
-        .map(|e| {
-            let p = tris.element_patch[e] as usize;
-            match reception[tris.patch_group[p] as usize] {
-                Reception::Dark => DVec3::ZERO,
-                Reception::Fine => ctx.element_increment(e),
-                Reception::Coarse(values) => ctx.light.reflect[p] * values[usize::from(tris.patch_class[p])],
+    let reached = ctx.reached(flux, roulette);
+    // Per reached group, its elements' irradiance (times the roulette's weight).
+    let irradiance: Vec<Vec<DVec3>> = reached
+        .par_iter()
+        .map(|&(g, w)| {
+            let mut out = Vec::new();
+            for &p in tris.group(g as usize) {
+                out.extend(tris.elements(p as usize).map(|e| w * ctx.element_irradiance(e)));
             }
+            out
         })
-        .collect_into_vec(&mut increments);
+        .collect();
+    // A shot cannot put more flux on the triangles than it sends. Point samples at the
+    // elements' centroids overrate it by a few percent on coarse meshes (and keep
+    // B = E / (1 - rho) in closed rooms), so only an overrating past `FLUX_MARGIN`, which
+    // a shot's light would grow by from receiver to receiver, is scaled down to it.
+    let sent: DVec3 = source.far.iter().map(|b| b.power * polygon_area(b.shape())).sum();
+    let mut received = DVec3::ZERO;
+    for (&(g, _), irr) in reached.iter().zip(&irradiance) {
+        let areas =
+            tris.group(g as usize).iter().flat_map(|&p| tris.elements(p as usize).map(|e| tris.element_area(e)));
+        received += irr.iter().zip(areas).map(|(i, a)| *i * a).sum::<DVec3>();
+    }
+    let scale_down = DVec3::from_array(std::array::from_fn(|c| {
+        if received[c] * sent[c] > 0.0 && received[c].abs() > FLUX_MARGIN * sent[c].abs() {
+            FLUX_MARGIN * sent[c] / received[c]
+        } else {
+            1.0
+        }
+    }));
     let mut updated = 0;
-    for p in 0..tris.patch_count() {
-        let range = tris.elements(p);
-        if range.clone().all(|e| increments[e] == DVec3::ZERO) {
+    for (&(g, _), irr) in reached.iter().zip(&irradiance) {
+        if irr.iter().all(|i| *i == DVec3::ZERO) {
             continue;
         }
-        let mut radiosity = DVec3::ZERO;
-        let mut unshot = DVec3::ZERO;
-        for e in range.clone() {
-            light.element_radiosity[e] += increments[e];
-            light.element_unshot[e] += increments[e];
-            radiosity += light.element_radiosity[e];
-            unshot += light.element_unshot[e];
-            updated += 1;
+        let mut k = 0;
+        for &p in tris.group(g as usize) {
+            let p = p as usize;
+            let range = tris.elements(p);
+            let reflect = light.reflect[p] * scale_down;
+            let (mut radiosity, mut unshot, mut power) = (DVec3::ZERO, DVec3::ZERO, 0.0);
+            for e in range.clone() {
+                let increment = reflect * irr[k];
+                light.element_radiosity[e] += increment;
+                light.element_unshot[e] += increment;
+                radiosity += light.element_radiosity[e];
+                unshot += light.element_unshot[e];
+                power += light.element_unshot[e].abs().element_sum();
+                k += 1;
+            }
+            let n = range.len() as f64;
+            light.radiosity[p] = radiosity / n;
+            light.unshot[p] = unshot / n;
+            light.power[p] = power / n * tris.area[p];
+            updated += range.len() as u64;
         }
-        let n = range.len() as f64;
-        light.radiosity[p] = radiosity / n;
-        light.unshot[p] = unshot / n;
-        light.power[p] =
-            light.element_unshot[range].iter().map(|u| u.abs().element_sum()).sum::<f64>() / n * tris.area[p];
+        light.group_power[g as usize] = tris.group(g as usize).iter().map(|&p| light.power[p as usize]).sum();
     }
-    light.update_group_power(tris);
-    (light.reception, light.increments) = (reception, increments);
     updated
 }
 
@@ -302,118 +340,193 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    /// How group `g` receives the shot: dark where every probe (its classes' samples and
-    /// its box's corners, drawn a tenth in) is unlit or blocked; element by element for a
-    /// shot of direct light, a group of one patch or one near the shooter; else coarse.
-    fn reception(&self, g: usize) -> Reception {
-        let (tris, source) = (&self.mesh.triangles, self.source);
-        let patches = tris.group(g);
-        let near = tris.group_bounds[g].distance(&source.bounds) < NEAR * tris.group_size[g].max(source.size);
-        let samples = class_samples(tris, patches);
-        let mut values = [DVec3::ZERO; 6];
-        let mut lit = false;
-        for (c, sample) in samples.iter().enumerate() {
-            if let Some((x, n)) = *sample {
-                values[c] = self.irradiance(x, n, Some(g));
-                lit |= values[c] != DVec3::ZERO;
+    /// The groups the shot reaches and the weight of each (1, or more where the roulette
+    /// let a node through), from the root of the tree down: a node wholly behind the
+    /// shooter's plane is skipped, one that can get less than the quantum plays.
+    fn reached(&self, flux: f64, roulette: Roulette) -> Vec<(u32, f64)> {
+        let nodes = self.mesh.triangles.group_nodes();
+        let mut out = Vec::new();
+        let mut stack = vec![(0u32, 1.0f64)];
+        while let Some((k, w)) = stack.pop() {
+            let node = &nodes[k as usize];
+            if self.source.plane.is_some_and(|(x, n)| behind(&node.bounds, x, n)) {
+                continue;
+            }
+            let bound = w * flux_bound(flux, &self.source.bounds, &node.bounds);
+            let w = if roulette.quantum > 0.0 && bound < roulette.quantum {
+                if uniform(roulette.seed, k) * roulette.quantum >= bound {
+                    continue;
+                }
+                w * roulette.quantum / bound
+            } else {
+                w
+            };
+            // A node far for its size whose probes all see nothing of the shot (behind
+            // walls) is played for too, at `OCCLUDED_KEEP`.
+            let far = self.source.bounds.distance(&node.bounds) >= NEAR * node.bounds.extent().max_element();
+            let w = if roulette.quantum > 0.0 && far && !self.probes_see(node) {
+                if uniform(roulette.seed ^ 0x5EED, k) >= OCCLUDED_KEEP {
+                    continue;
+                }
+                w / OCCLUDED_KEEP
+            } else {
+                w
+            };
+            match node.children {
+                Some([a, b]) => {
+                    stack.push((b, w));
+                    stack.push((a, w));
+                }
+                None => out.push((node.first, w)),
             }
         }
-        let single = patches.len() == 1;
-        if !lit && !single && !near {
-            let b = tris.group_bounds[g];
-            let (c, h) = (b.centroid(), 0.45 * b.extent());
-            lit = (0..8).any(|k| {
-                let corner = c + DVec3::new(
-                    if k & 1 == 0 { -h.x } else { h.x },
-                    if k & 2 == 0 { -h.y } else { h.y },
-                    if k & 4 == 0 { -h.z } else { h.z },
-                );
-                [DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z]
-                    .iter()
-                    .any(|&n| self.irradiance(corner, n, Some(g)) != DVec3::ZERO)
-            });
-            if !lit {
-                return Reception::Dark;
-            }
-        }
-        if source.fine || single || near {
-            Reception::Fine
-        } else {
-            Reception::Coarse(values)
-        }
+        out
     }
 
-    /// The light a point `x` facing `n` gets from the shot, its rays leaving it (and
-    /// passing group `skip`'s own triangles).
-    fn irradiance(&self, x: DVec3, n: DVec3, skip: Option<usize>) -> DVec3 {
+    /// Whether some of node's probes (the centroids of a first patch of four of its
+    /// groups spread over it) faces the shot and sees one of its targets.
+    fn probes_see(&self, node: &GroupNode) -> bool {
+        let (tris, source) = (&self.mesh.triangles, self.source);
+        let count = (node.end - node.first) as usize;
+        (0..4usize).any(|j| {
+            let g = node.first as usize + j * count.saturating_sub(1) / 3;
+            let p = tris.group(g)[0] as usize;
+            let c = tris.corners[p];
+            let (x, n) = ((c[0] + c[1] + c[2]) / 3.0, tris.normal[p]);
+            let target = source.targets[j % source.targets.len()];
+            (target - x).dot(n) > 0.0 && self.clear(x + n * (1e-7 * self.scale), target, source.group)
+        })
+    }
+
+    /// The irradiance element `e` gets from the shot (none if it reflects nothing), its
+    /// rays leaving its centroid.
+    fn element_irradiance(&self, e: usize) -> DVec3 {
+        let tris = &self.mesh.triangles;
+        let p = tris.element_patch[e] as usize;
+        if self.light.reflect[p].max_element() <= 0.0 {
+            return DVec3::ZERO;
+        }
+        let (x, n) = (tris.element_center[e], tris.normal[p]);
+        let corners = tris.element_corners(e);
+        let size = longest_edge(&corners);
         let source = self.source;
         let far = (x - source.center).length() >= NEAR * source.size;
         let emitters = if far { source.far } else { source.near };
+        let origin = x + n * (1e-7 * self.scale);
         let mut gathered = DVec3::ZERO;
+        if !far && source.near_apart {
+            for b in emitters {
+                if b.power != DVec3::ZERO {
+                    let f = element_form_factor(x, n, &corners, size, b);
+                    if f > 0.0 && (self.rays == 0 || self.clear(origin, centroid(b.shape()), None)) {
+                        gathered += b.power * f;
+                    }
+                }
+            }
+            return gathered;
+        }
         for b in emitters {
             if b.power != DVec3::ZERO {
-                gathered += b.power * form_factor(x, n, b.shape(), b.normal);
+                gathered += b.power * element_form_factor(x, n, &corners, size, b);
             }
         }
         if gathered == DVec3::ZERO || self.rays == 0 {
             return gathered;
         }
-        gathered * self.unblocked(x + n * (1e-7 * self.scale), skip)
-    }
-
-    /// The light element `e` gets from the shot.
-    fn element_increment(&self, e: usize) -> DVec3 {
-        let tris = &self.mesh.triangles;
-        let p = tris.element_patch[e] as usize;
-        let reflect = self.light.reflect[p];
-        if reflect.max_element() <= 0.0 {
-            return DVec3::ZERO;
-        }
-        reflect * self.irradiance(tris.element_center[e], tris.normal[p], None)
+        gathered * self.unblocked(origin)
     }
 
     /// The weighted share of rays from `origin` to the shot's targets that no surface and
-    /// no triangle (but the shooting group's and group `skip`'s) blocks.
-    fn unblocked(&self, origin: DVec3, skip: Option<usize>) -> f64 {
+    /// no triangle (but the shooting group's) blocks.
+    fn unblocked(&self, origin: DVec3) -> f64 {
         let source = self.source;
-        let tris = &self.mesh.triangles;
         let total: f64 = source.weights.iter().sum();
         let mut clear = 0.0;
         for (q, &target) in source.targets.iter().enumerate() {
             let w = if total > 0.0 { source.weights[q] } else { 1.0 / source.targets.len() as f64 };
-            let ray = Ray::new(origin, target - origin);
-            let skip_surface = |k: usize| Some(k) == source.surface;
-            let by_surface =
-                self.occluders.bvh().any_hit(&ray, visibility::T_EPS, 1.0 - visibility::T_EPS, skip_surface).is_some();
-            let passes = |p: usize| {
-                let g = Some(tris.patch_group[p] as usize);
-                g == source.group || g == skip
-            };
-            if !by_surface && !tris.blocks_but(&ray, passes) {
+            if self.clear(origin, target, source.group) {
                 clear += w;
             }
         }
         clear
     }
+
+    /// Whether nothing blocks the segment from `origin` to `target`: no surface but the
+    /// shooting one, no triangle but group `passes`'s. A ray to a group's point stops at
+    /// the group's reach (half its box's diagonal) before it: the group's own triangles,
+    /// which it passes, are where the slow part of the trace would be.
+    fn clear(&self, origin: DVec3, target: DVec3, passes: Option<usize>) -> bool {
+        let source = self.source;
+        let tris = &self.mesh.triangles;
+        let ray = Ray::new(origin, target - origin);
+        let end = match passes {
+            Some(g) => {
+                let reach = 0.5 * tris.group_bounds[g].extent().length();
+                1.0 - (reach / (target - origin).length()).min(0.5)
+            }
+            None => 1.0,
+        };
+        let skip_surface = |k: usize| Some(k) == source.surface;
+        let by_surface =
+            self.occluders.bvh().any_hit(&ray, visibility::T_EPS, end - visibility::T_EPS, skip_surface).is_some();
+        !by_surface && !tris.blocks_until(&ray, end, |p| Some(tris.patch_group[p] as usize) == passes)
+    }
 }
 
-/// Per direction class of a group's patches, its sample: the area-weighted centroid of
-/// the class's patches and their mean normal.
-fn class_samples(tris: &Triangles, patches: &[u32]) -> [Option<(DVec3, DVec3)>; 6] {
-    let mut moment = [DVec3::ZERO; 6];
-    let mut normal = [DVec3::ZERO; 6];
-    let mut area = [0.0; 6];
-    for &p in patches {
-        let p = p as usize;
-        let c = usize::from(tris.patch_class[p]);
-        let a = tris.area[p];
-        moment[c] += a * (tris.corners[p][0] + tris.corners[p][1] + tris.corners[p][2]) / 3.0;
-        normal[c] += a * tris.normal[p];
-        area[c] += a;
+/// The form factor from an element (centroid `x`, normal `n`, `corners`, longest edge
+/// `size`) to emitter `b`: at the centroid, or where the centroid is within a tenth of
+/// the element's size of the emitter's plane, the mean over its 16 sub-triangles'
+/// centroids (two faces a gap apart would each see the other whole at their centroids,
+/// whatever their split, and make light).
+fn element_form_factor(x: DVec3, n: DVec3, corners: &[DVec3; 3], size: f64, b: &Emitter) -> f64 {
+    let shape = b.shape();
+    if (x - shape[0]).dot(b.normal).abs() >= 0.1 * size {
+        return form_factor(x, n, shape, b.normal);
     }
-    std::array::from_fn(|c| {
-        (area[c] > 0.0).then(|| (moment[c] / area[c], normal[c].normalize_or(tris.normal[patches[0] as usize])))
-    })
+    let sum: f64 = (0..16)
+        .map(|k| {
+            let s = sub_triangle(corners, 2, k);
+            form_factor((s[0] + s[1] + s[2]) / 3.0, n, shape, b.normal)
+        })
+        .sum();
+    sum / 16.0
+}
+
+/// An upper bound of the flux a shooter in box `from` sending `flux` puts on anything in
+/// box `to`: a diffuse emitter's intensity is at most its flux over pi in any direction,
+/// and the box subtends at most its largest projected area over the squared distance.
+fn flux_bound(flux: f64, from: &Aabb, to: &Aabb) -> f64 {
+    let d = from.distance(to);
+    let e = to.extent();
+    let projected = DVec3::new(e.y * e.z, e.x * e.z, e.x * e.y).length();
+    if d <= 0.0 {
+        return flux;
+    }
+    flux * (projected / (std::f64::consts::PI * d * d)).min(1.0)
+}
+
+/// Whether box `b` lies wholly behind the plane through `x` facing `n`.
+fn behind(b: &Aabb, x: DVec3, n: DVec3) -> bool {
+    // The box's corner furthest along n.
+    let far = DVec3::select(n.cmpge(DVec3::ZERO), b.max, b.min);
+    (far - x).dot(n) <= 0.0
+}
+
+/// A uniform number in [0, 1) from a seed and a key (SplitMix64's finaliser).
+fn uniform(seed: u64, key: u32) -> f64 {
+    let mut z = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ u64::from(key).wrapping_add(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn centroid(poly: &[DVec3]) -> DVec3 {
+    poly.iter().copied().sum::<DVec3>() / poly.len() as f64
+}
+
+fn polygon_area(poly: &[DVec3]) -> f64 {
+    (1..poly.len().saturating_sub(1)).map(|k| 0.5 * (poly[k] - poly[0]).cross(poly[k + 1] - poly[0]).length()).sum()
 }
 
 /// The form factor from a differential area to a convex polygon of any size (split into

@@ -45,3 +45,11 @@ pub(super) const COARSE_NEAR_SHARE: f64 = 0.25;
 pub(super) const PAUSES: [f64; 1] = [0.6];
 /// Shots sending at least this share of the emitted power record penumbrae, which the adaptive solve refines at (direct light and the largest reflections; lower, faint indirect shadows cost elements and no accuracy): `cargo bench --bench gems -- written`.
 pub(super) const PENUMBRA_SHOT: f32 = 0.02;
+/// Light reaches triangles by Russian roulette below the emitted power over this many quanta per triangle element (noise against time): `cargo bench --bench solve -- mesh-scale`.
+pub(super) const ROULETTE_QUANTA: f64 = 16.0;
+/// From this many triangle elements light reaches them by roulette, and in scenes of triangles alone reflected light goes in stochastic sweeps (`sweep`): `cargo bench --bench solve -- mesh-scale`.
+pub(super) const LARGE_MESH: usize = 16_384;
+/// A far node of triangles whose probes see nothing of a shot gets it with this probability (times its inverse): `cargo bench --bench solve -- mesh-scale`.
+pub(super) const OCCLUDED_KEEP: f64 = 0.25;
+/// A shot puts at most this times its flux on the triangles (point samples' overrating let through, against light made): `cargo test --test obj_files closed`.
+pub(super) const FLUX_MARGIN: f64 = 1.1;

@@ -9,6 +9,7 @@ mod conservation;
 mod contact;
 mod determinism;
 mod form_factors;
+mod large_meshes;
 mod scenes;
 mod shadows;
 mod triangle_form_factors;

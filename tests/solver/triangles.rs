@@ -139,6 +139,13 @@ fn tessellated_cube(n: u32, mesh: &str, shadows: u8) -> Scene {
          gn_render c threshold 0.0001 mesh {mesh}\n"
     );
     let mut scene = Scene::from_script(&script, &Limits::default()).expect("a valid scene");
+    scene.meshes.extend(cube_faces(n, [0; 6]));
+    scene
+}
+
+/// The unit cube's six inward faces as `n` x `n` squares of two triangles each, one mesh
+/// a face (floor z = 0 first), face k of material `materials[k]`.
+pub(crate) fn cube_faces(n: u32, materials: [usize; 6]) -> Vec<TriangleMesh> {
     let faces: [([f64; 3], [f64; 3], [f64; 3]); 6] = [
         ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
         ([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]),
@@ -147,25 +154,32 @@ fn tessellated_cube(n: u32, mesh: &str, shadows: u8) -> Scene {
         ([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]),
         ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]),
     ];
+    let mut meshes = Vec::new();
     for (k, (o, a, b)) in faces.iter().enumerate() {
         let (o, a, b) = (DVec3::from_array(*o), DVec3::from_array(*a), DVec3::from_array(*b));
-        let mut vertices = Vec::new();
-        for j in 0..=n {
-            for i in 0..=n {
-                vertices.push(o + a * (f64::from(i) / f64::from(n)) + b * (f64::from(j) / f64::from(n)));
-            }
-        }
-        let mut triangles = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                let v = |i: u32, j: u32| j * (n + 1) + i;
-                triangles.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
-                triangles.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
-            }
-        }
-        scene.meshes.push(TriangleMesh { name: format!("face{k}"), material: 0, vertices, triangles });
+        meshes.push(grid(&format!("face{k}"), materials[k], o, a, b, n));
     }
-    scene
+    meshes
+}
+
+/// The parallelogram `o + s a + t b` (s, t in [0, 1]) as `n` x `n` squares of two
+/// triangles each, facing along a x b.
+pub(crate) fn grid(name: &str, material: usize, o: DVec3, a: DVec3, b: DVec3, n: u32) -> TriangleMesh {
+    let mut vertices = Vec::new();
+    for j in 0..=n {
+        for i in 0..=n {
+            vertices.push(o + a * (f64::from(i) / f64::from(n)) + b * (f64::from(j) / f64::from(n)));
+        }
+    }
+    let mut triangles = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let v = |i: u32, j: u32| j * (n + 1) + i;
+            triangles.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
+            triangles.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
+        }
+    }
+    TriangleMesh { name: name.into(), material, vertices, triangles }
 }
 
 #[test]

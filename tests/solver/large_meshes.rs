@@ -1,0 +1,156 @@
+//! Scenes of triangles alone, and meshes large enough (`LARGE_MESH` elements, 16,384) that
+//! light reaches them by roulette and their reflected light goes in stochastic sweeps:
+//! shadows without any parallelogram in the scene, a closed room's energy balance, the
+//! same result on any number of threads, and the furnished room solving to its threshold.
+
+use glam::DVec3;
+use gnrad::mesh::Mesh;
+use gnrad::scene::{Limits, MemoryFiles, Scene};
+use gnrad::solve::{solve, Cancel, Observer, Progress, Solution, Stop};
+
+use super::triangles::{cube_faces, grid};
+
+/// Howell's catalogue B-3: a differential area parallel to an x by y rectangle at height h
+/// over one of its corners.
+fn corner_factor(x: f64, y: f64, h: f64) -> f64 {
+    let (a, b) = (x / h, y / h);
+    let (ra, rb) = ((1.0 + a * a).sqrt(), (1.0 + b * b).sqrt());
+    (a / ra * (b / ra).atan() + b / rb * (a / rb).atan()) / (2.0 * std::f64::consts::PI)
+}
+
+/// B-3 by superposition: from a point at the origin to the rectangle [x0, x1] x [y0, y1]
+/// at height h facing it.
+fn rectangle_factor(x0: f64, x1: f64, y0: f64, y1: f64, h: f64) -> f64 {
+    let f = |x: f64, y: f64| x.signum() * y.signum() * corner_factor(x.abs(), y.abs(), h);
+    f(x1, y1) - f(x0, y1) - f(x1, y0) + f(x0, y0)
+}
+
+/// A square lamp (side 0.5, at height 2, facing down), a black square (side 1, at height 1)
+/// under it and a floor of 40 x 40 squares (side 4) under both: triangles alone.
+#[test]
+fn a_triangle_blocks_light_in_a_scene_of_triangles_alone() {
+    let script = "gn_material lamp radiosity reflect {0 0 0} emission {1 1 1}\n\
+                  gn_material floor radiosity reflect {0.5 0.5 0.5} emission {0 0 0}\n\
+                  gn_material black radiosity reflect {0 0 0} emission {0 0 0}\n\
+                  gn_model lamp polygon {{-0.25 -0.25 2} {-0.25 0.25 2} {0.25 0.25 2} {0.25 -0.25 2}} material lamp\n\
+                  gn_camera c eye {0 -5 1} lookat {0 0 1} up {0 0 1} shadows 4\n\
+                  gn_render c threshold 0.0001 mesh fixed\n";
+    let mut scene = Scene::from_script(script, &Limits::default()).expect("a valid scene");
+    let v = DVec3::new;
+    scene.meshes.push(grid("floor", 1, v(-2.0, -2.0, 0.0), v(4.0, 0.0, 0.0), v(0.0, 4.0, 0.0), 40));
+    scene.meshes.push(grid("shade", 2, v(-0.5, -0.5, 1.0), v(0.0, 1.0, 0.0), v(1.0, 0.0, 0.0), 1));
+    let mesh = Mesh::new(&scene);
+    assert!(mesh.surfaces.is_empty());
+    let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
+    let tris = &mesh.triangles;
+    let elements = &solution.receiver_radiosity[mesh.receiver_count()..];
+    let floor = tris.first_patch[1] as usize..tris.first_patch[2] as usize;
+    let (mut umbra, mut lit) = (0, 0);
+    for p in floor {
+        for e in tris.elements(p) {
+            let x = tris.element_center[e];
+            let b = elements[e].x;
+            // Every ray from within 0.75 of the axis to the lamp crosses the black square;
+            // none from beyond 1.25 does.
+            if x.x.abs().max(x.y.abs()) < 0.7 {
+                assert_eq!(b, 0.0, "element at {x} in the umbra");
+                umbra += 1;
+            } else if x.x.abs().min(x.y.abs()) > 1.3 {
+                let f = rectangle_factor(-0.25 - x.x, 0.25 - x.x, -0.25 - x.y, 0.25 - x.y, 2.0);
+                assert!((b - 0.5 * f).abs() < 1e-9 * f.max(1e-3), "element at {x}: {b}, Howell {}", 0.5 * f);
+                lit += 1;
+            }
+        }
+    }
+    assert!(umbra > 100 && lit > 100, "{umbra} in the umbra, {lit} lit");
+}
+
+/// A closed unit cube of 37 x 37 squares a face (16,428 triangles): the floor emits 1,
+/// every face reflects 0.5, so all light lands on the faces and the radiosity power is
+/// the emitted power over 1 - 0.5. (A lamp outside, facing away, makes the script a
+/// scene; its light never enters.)
+fn lit_room() -> Scene {
+    let script = "gn_material wall radiosity reflect {0.5 0.5 0.5} emission {0 0 0}\n\
+                  gn_material floor radiosity reflect {0.5 0.5 0.5} emission {1 1 1}\n\
+                  gn_model tag polygon {{3 3 3} {3 4 3} {4 3 3}} material floor\n\
+                  gn_camera c eye {0.5 0.5 0.5} lookat {0.5 0.5 0} up {0 1 0} shadows 1\n\
+                  gn_render c threshold 0.001\n";
+    let mut scene = Scene::from_script(script, &Limits::default()).expect("a valid scene");
+    scene.meshes.extend(cube_faces(37, [1, 0, 0, 0, 0, 0]));
+    scene
+}
+
+/// The cube's radiosity power: over its faces' elements (the meshes after the script's).
+fn radiosity_power(mesh: &Mesh, solution: &Solution) -> f64 {
+    let tris = &mesh.triangles;
+    let elements = &solution.receiver_radiosity[mesh.receiver_count()..];
+    let first = tris.first_element[tris.first_patch[1] as usize] as usize;
+    (first..tris.element_count()).map(|e| elements[e].x * tris.element_area(e)).sum()
+}
+
+#[test]
+fn sweeps_keep_a_closed_room_s_energy_balance() {
+    let scene = lit_room();
+    let mesh = Mesh::new(&scene);
+    assert!(mesh.triangles.element_count() >= 16_384);
+    let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
+    assert_eq!(solution.stats.stop, Stop::Converged);
+    // The reflected light went in sweeps: far fewer shots than groups.
+    assert!(
+        solution.stats.shots * 10 < mesh.triangles.group_count() as u64,
+        "{} shots for {} groups",
+        solution.stats.shots,
+        mesh.triangles.group_count()
+    );
+    let power = radiosity_power(&mesh, &solution);
+    // Within the unshot fraction left (0.001 of the emitted, over 1 - rho) and the point
+    // samples' error at the floor's edges.
+    assert!((power - 2.0).abs() < 0.01, "radiosity power {power}, not 2");
+    let elements = &solution.receiver_radiosity[mesh.receiver_count()..];
+    assert!(elements.iter().all(|b| b.is_finite() && b.min_element() >= 0.0));
+}
+
+#[test]
+fn sweeps_and_roulette_give_the_same_solution_on_one_thread_and_two() {
+    let scene = lit_room();
+    let mesh = Mesh::new(&scene);
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a pool");
+        pool.install(|| solve(&scene, &mesh, &mut (), &Cancel::new()))
+    };
+    let (one, two) = (on(1), on(2));
+    assert_eq!(one.stats.shots, two.stats.shots);
+    assert!(one.receiver_radiosity == two.receiver_radiosity, "the solutions differ");
+}
+
+/// Records the largest unshot fraction after the first shots of direct light.
+struct Peak(f64);
+
+impl Observer for Peak {
+    fn progress(&mut self, progress: &Progress) {
+        if progress.shots > 10 {
+            self.0 = self.0.max(progress.unshot_fraction);
+        }
+    }
+}
+
+/// The furnished room (62,644 triangles: books a few millimetres apart on shelves, lamps
+/// of thousands of small emitting triangles) reaches its threshold, its unshot light
+/// falling, never growing.
+#[test]
+fn the_furnished_room_solves_to_its_threshold() {
+    let read = |name: &str| std::fs::read(format!("scenes/{name}")).expect("scenes/ is in the repository");
+    let files = MemoryFiles::new()
+        .with("furnished-room.obj", read("furnished-room.obj"))
+        .with("furnished-room.mtl", read("furnished-room.mtl"));
+    let src = String::from_utf8(read("furnished-room.gn")).expect("UTF-8");
+    let scene = Scene::from_script_with(&src, &Limits::default(), &files).expect("a valid scene");
+    let mesh = Mesh::new(&scene);
+    let mut peak = Peak(0.0);
+    let solution = solve(&scene, &mesh, &mut peak, &Cancel::new());
+    assert_eq!(solution.stats.stop, Stop::Converged);
+    assert!(solution.stats.unshot_fraction <= 0.01);
+    assert!(peak.0 < 0.5, "the unshot light grew back to {} of the emitted", peak.0);
+    let elements = &solution.receiver_radiosity[mesh.receiver_count()..];
+    assert!(elements.iter().all(|b| b.is_finite() && b.min_element() >= 0.0));
+}
