@@ -5,6 +5,7 @@
 //!     cargo bench --bench solve              # everything
 //!     cargo bench --bench solve -- kernel    # only benchmarks whose name contains "kernel"
 //!     cargo bench --bench solve -- triangles # the triangle BVH on a million triangles
+//!     cargo bench --bench solve -- mesh-scale # load, solve and memory of a million triangles
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -127,5 +128,10 @@ fn main() {
     }
     if run("triangles") {
         triangles::run();
+    }
+    if filter.iter().any(|f| f == "mesh-scale") {
+        let args: Vec<String> = std::env::args().collect();
+        let copies = args.iter().position(|a| a == "--copies").and_then(|k| args.get(k + 1)?.parse().ok());
+        triangles::scale::run(copies.unwrap_or(16));
     }
 }

@@ -14,13 +14,15 @@ use glam::DVec3;
 use gnrad::geom::{Ray, Triangle, TriangleBvh};
 use rayon::prelude::*;
 
+pub mod scale;
+
 const COPIES: u32 = 16;
 const RAYS: usize = 1_000_000;
 
 pub fn run() {
     // One room (in the caches) and sixteen (a million triangles, in memory).
     scene_figures(Path::new("scenes/furnished-room.obj").to_path_buf(), 1);
-    if let Some(path) = scene() {
+    if let Some(path) = generated_rooms(COPIES) {
         scene_figures(path, COPIES);
     }
 }
@@ -117,16 +119,17 @@ fn rays(tris: &[Triangle], rooms: &[usize]) -> (Vec<Ray>, Vec<Ray>) {
     (nearest, segments)
 }
 
-/// The generated OBJ, made on first use (needs `python3`).
-fn scene() -> Option<PathBuf> {
+/// The OBJ of `copies` generated rooms (its script beside it), made on first use (needs
+/// `python3`).
+pub fn generated_rooms(copies: u32) -> Option<PathBuf> {
     let dir = std::env::temp_dir().join("gnrad-bench-triangles");
-    let name = format!("rooms-{COPIES}");
+    let name = format!("rooms-{copies}");
     let path = dir.join(format!("{name}.obj"));
     if path.exists() {
         return Some(path);
     }
     let status = Command::new("python3")
-        .args(["scripts/furnished-room.py", "--copies", &COPIES.to_string(), "--name", &name, "--out"])
+        .args(["scripts/furnished-room.py", "--copies", &copies.to_string(), "--name", &name, "--out"])
         .arg(&dir)
         .status();
     match status {
@@ -201,7 +204,7 @@ fn cpu_seconds() -> f64 {
 }
 
 /// The process's peak resident set (VmHWM), in KiB (0 where /proc is not there).
-fn peak_rss_kib() -> u64 {
+pub fn peak_rss_kib() -> u64 {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
     status
         .lines()

@@ -11,10 +11,9 @@ use rayon::prelude::*;
 
 use super::formfactor::point_to_polygon;
 use super::shooter::{Block, Shooter};
-use super::tuning::{FLUX_MARGIN, MAX_LEVEL, NEAR, OCCLUDED_KEEP};
+use super::tuning::{FLUX_MARGIN, MAX_LEVEL, NEAR, OCCLUDED_KEEP, SCOUT_RAYS};
 use super::visibility::{self, Occluders};
 use crate::geom::{Aabb, Ray};
-use crate::mesh::triangle_groups::GroupNode;
 use crate::mesh::triangles::{elements_of, index_at, longest_edge, sub_triangle};
 use crate::mesh::{Mesh, Triangles};
 use crate::scene::Scene;
@@ -345,6 +344,8 @@ impl Ctx<'_> {
     /// shooter's plane is skipped, one that can get less than the quantum plays.
     fn reached(&self, flux: f64, roulette: Roulette) -> Vec<(u32, f64)> {
         let nodes = self.mesh.triangles.group_nodes();
+        let scouted = (roulette.quantum > 0.0).then(|| self.scout(roulette.seed));
+        let seen = scouted.as_deref();
         let mut out = Vec::new();
         let mut stack = vec![(0u32, 1.0f64)];
         while let Some((k, w)) = stack.pop() {
@@ -361,16 +362,21 @@ impl Ctx<'_> {
             } else {
                 w
             };
-            // A node far for its size whose probes all see nothing of the shot (behind
-            // walls) is played for too, at `OCCLUDED_KEEP`.
-            let far = self.source.bounds.distance(&node.bounds) >= NEAR * node.bounds.extent().max_element();
-            let w = if roulette.quantum > 0.0 && far && !self.probes_see(node) {
-                if uniform(roulette.seed ^ 0x5EED, k) >= OCCLUDED_KEEP {
-                    continue;
+            // A node none of the shot's scouting rays hit, though they would have hit it
+            // once or more were it in sight, is most likely hidden (behind walls): it is
+            // played for too, at `OCCLUDED_KEEP`.
+            let w = match seen {
+                Some(seen) if seen[node.end as usize] == seen[node.first as usize] => {
+                    let expected = SCOUT_RAYS as f64 * flux_bound(1.0, &self.source.bounds, &node.bounds);
+                    if expected < 1.0 {
+                        w
+                    } else if uniform(roulette.seed ^ 0x5EED, k) < OCCLUDED_KEEP {
+                        w / OCCLUDED_KEEP
+                    } else {
+                        continue;
+                    }
                 }
-                w / OCCLUDED_KEEP
-            } else {
-                w
+                _ => w,
             };
             match node.children {
                 Some([a, b]) => {
@@ -383,19 +389,46 @@ impl Ctx<'_> {
         out
     }
 
-    /// Whether some of node's probes (the centroids of a first patch of four of its
-    /// groups spread over it) faces the shot and sees one of its targets.
-    fn probes_see(&self, node: &GroupNode) -> bool {
+    /// `SCOUT_RAYS` rays from the shooter as it emits (a point of an emitter, the
+    /// emitters by flux, a cosine-distributed direction) to the first triangle they hit:
+    /// per group g, how many groups before it were hit (`seen[g]`, g up to the count),
+    /// so a node's groups were hit if `seen[end] > seen[first]`.
+    fn scout(&self, seed: u64) -> Vec<u32> {
         let (tris, source) = (&self.mesh.triangles, self.source);
-        let count = (node.end - node.first) as usize;
-        (0..4usize).any(|j| {
-            let g = node.first as usize + j * count.saturating_sub(1) / 3;
-            let p = tris.group(g)[0] as usize;
-            let c = tris.corners[p];
-            let (x, n) = ((c[0] + c[1] + c[2]) / 3.0, tris.normal[p]);
-            let target = source.targets[j % source.targets.len()];
-            (target - x).dot(n) > 0.0 && self.clear(x + n * (1e-7 * self.scale), target, source.group)
-        })
+        let emitters = if source.near_apart { source.near } else { source.far };
+        let flux: Vec<f64> = emitters.iter().map(|b| b.power.abs().element_sum() * polygon_area(b.shape())).collect();
+        let total: f64 = flux.iter().sum();
+        let mut hit = vec![false; tris.group_count()];
+        if total > 0.0 {
+            let groups: Vec<u32> = (0..SCOUT_RAYS)
+                .into_par_iter()
+                .with_min_len(256)
+                .filter_map(|r| {
+                    let mut rng = SplitMix::new(seed ^ 0x5C0_u64, u64::from(r));
+                    let mut pick = rng.next() * total;
+                    let b = emitters.iter().zip(&flux).find(|(_, f)| {
+                        pick -= **f;
+                        pick < 0.0
+                    });
+                    let b = b.map_or(&emitters[emitters.len() - 1], |(b, _)| b);
+                    let origin =
+                        polygon_point(b.shape(), rng.next(), rng.next(), rng.next()) + b.normal * (1e-7 * self.scale);
+                    let ray = Ray::new(origin, cosine_direction(b.normal, rng.next(), rng.next()));
+                    let wall =
+                        self.occluders.bvh().nearest(&ray, 0.0, f64::INFINITY).map_or(f64::INFINITY, |(_, h)| h.t);
+                    tris.nearest(&ray, 0.0, wall).map(|(q, ..)| tris.patch_group[q])
+                })
+                .collect();
+            for g in groups {
+                hit[g as usize] = true;
+            }
+        }
+        let mut seen = Vec::with_capacity(hit.len() + 1);
+        seen.push(0);
+        for h in hit {
+            seen.push(seen[seen.len() - 1] + u32::from(h));
+        }
+        seen
     }
 
     /// The irradiance element `e` gets from the shot (none if it reflects nothing), its
@@ -519,6 +552,48 @@ fn uniform(seed: u64, key: u32) -> f64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
     (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// A uniform point of convex polygon `poly` from three uniform numbers (a fan
+/// triangle by area, then a point of it).
+fn polygon_point(poly: &[DVec3], r0: f64, r1: f64, r2: f64) -> DVec3 {
+    let area = |k: usize| 0.5 * (poly[k] - poly[0]).cross(poly[k + 1] - poly[0]).length();
+    let total = polygon_area(poly);
+    let mut pick = r0 * total;
+    let mut k = 1;
+    while k + 2 < poly.len() && pick >= area(k) {
+        pick -= area(k);
+        k += 1;
+    }
+    let s = r1.sqrt();
+    poly[0] * (1.0 - s) + poly[k] * (s * (1.0 - r2)) + poly[k + 1] * (s * r2)
+}
+
+/// A cosine-distributed direction about unit normal `n` from two uniform numbers.
+pub(super) fn cosine_direction(n: DVec3, r1: f64, r2: f64) -> DVec3 {
+    let (t1, t2) = n.any_orthonormal_pair();
+    let phi = std::f64::consts::TAU * r1;
+    let (sin, cos) = (r2.sqrt(), (1.0 - r2).sqrt());
+    t1 * (sin * phi.cos()) + t2 * (sin * phi.sin()) + n * cos
+}
+
+/// SplitMix64, seeded by a shot and a key, so any thread draws alike.
+pub(super) struct SplitMix(u64);
+
+impl SplitMix {
+    pub(super) fn new(seed: u64, key: u64) -> SplitMix {
+        SplitMix(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ key.wrapping_mul(0xD1B5_4A32_D192_ED03))
+    }
+
+    /// A uniform number in [0, 1).
+    pub(super) fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
 }
 
 fn centroid(poly: &[DVec3]) -> DVec3 {

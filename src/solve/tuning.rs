@@ -49,7 +49,9 @@ pub(super) const PENUMBRA_SHOT: f32 = 0.02;
 pub(super) const ROULETTE_QUANTA: f64 = 16.0;
 /// From this many triangle elements light reaches them by roulette, and in scenes of triangles alone reflected light goes in stochastic sweeps (`sweep`): `cargo bench --bench solve -- mesh-scale`.
 pub(super) const LARGE_MESH: usize = 16_384;
-/// A far node of triangles whose probes see nothing of a shot gets it with this probability (times its inverse): `cargo bench --bench solve -- mesh-scale`.
+/// Rays a shot onto a large mesh first traces from the shooter, to find the groups in its sight: `cargo bench --bench solve -- mesh-scale`.
+pub(super) const SCOUT_RAYS: u32 = 4096;
+/// A node of triangles none of them hit (though they would, were it in sight) gets the shot with this probability (times its inverse): `cargo bench --bench solve -- mesh-scale`.
 pub(super) const OCCLUDED_KEEP: f64 = 0.25;
 /// A shot puts at most this times its flux on the triangles (point samples' overrating let through, against light made): `cargo test --test obj_files closed`.
 pub(super) const FLUX_MARGIN: f64 = 1.1;
