@@ -25,6 +25,9 @@ done
 cargo run --release --quiet -- render scenes/cornell-measured.gn -o "$out/cornell-measured.png" \
     --mesh "$out/cornell-measured-mesh.png"
 
+# The furnished room (its OBJ and MTL beside its script).
+cargo run --release --quiet -- render scenes/furnished-room.gn -o "$out/furnished-room.png"
+
 # The coarse room again, meshed by the solver (without `mesh fixed`), and its mesh.
 adaptive=$(mktemp -d)
 sed 's/ mesh fixed$//' scenes/mesh-coarse.gn > "$adaptive/mesh-adaptive.gn"
