@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use super::formfactor::point_to_polygon;
 use super::shooter::{Block, Shooter};
-use super::tuning::{FLUX_MARGIN, MAX_LEVEL, NEAR, OCCLUDED_KEEP, SCOUT_RAYS};
+use super::tuning::{FLUX_MARGIN, MAX_LEVEL, NEAR, OCCLUDED_KEEP, SCOUT_HITS, SCOUT_RAYS};
 use super::visibility::{self, Occluders};
 use crate::geom::{Aabb, Ray};
 use crate::mesh::triangles::{elements_of, index_at, longest_edge, sub_triangle};
@@ -284,8 +284,10 @@ pub(super) fn receive(
     // B = E / (1 - rho) in closed rooms), so only an overrating past `FLUX_MARGIN`, which
     // a shot's light would grow by from receiver to receiver, is scaled down to it.
     let sent: DVec3 = source.far.iter().map(|b| b.power * polygon_area(b.shape())).sum();
+    // (Counted where no roulette played: a kept node's weighted light is a draw, which
+    // would often pass the margin and bias the shot down if scaled.)
     let mut received = DVec3::ZERO;
-    for (&(g, _), irr) in reached.iter().zip(&irradiance) {
+    for (&(g, _), irr) in reached.iter().zip(&irradiance).filter(|((_, w), _)| *w == 1.0) {
         let areas =
             tris.group(g as usize).iter().flat_map(|&p| tris.elements(p as usize).map(|e| tris.element_area(e)));
         received += irr.iter().zip(areas).map(|(i, a)| *i * a).sum::<DVec3>();
@@ -362,13 +364,13 @@ impl Ctx<'_> {
             } else {
                 w
             };
-            // A node none of the shot's scouting rays hit, though they would have hit it
-            // once or more were it in sight, is most likely hidden (behind walls): it is
-            // played for too, at `OCCLUDED_KEEP`.
+            // A node none of the shot's scouting rays hit, though `SCOUT_HITS` of them
+            // would have were it in full sight, is most likely hidden (behind walls): it
+            // is played for too, at `OCCLUDED_KEEP`.
             let w = match seen {
                 Some(seen) if seen[node.end as usize] == seen[node.first as usize] => {
                     let expected = SCOUT_RAYS as f64 * flux_bound(1.0, &self.source.bounds, &node.bounds);
-                    if expected < 1.0 {
+                    if expected < SCOUT_HITS {
                         w
                     } else if uniform(roulette.seed ^ 0x5EED, k) < OCCLUDED_KEEP {
                         w / OCCLUDED_KEEP

@@ -51,7 +51,9 @@ pub(super) const ROULETTE_QUANTA: f64 = 16.0;
 pub(super) const LARGE_MESH: usize = 16_384;
 /// Rays a shot onto a large mesh first traces from the shooter, to find the groups in its sight: `cargo bench --bench solve -- mesh-scale`.
 pub(super) const SCOUT_RAYS: u32 = 4096;
-/// A node of triangles none of them hit (though they would, were it in sight) gets the shot with this probability (times its inverse): `cargo bench --bench solve -- mesh-scale`.
+/// A node of triangles none of them hit, though this many would in full sight (its box's solid angle), gets the shot with `OCCLUDED_KEEP` (noise where a box's bound overrates its sight, against time): `cargo bench --bench solve -- mesh-scale`.
+pub(super) const SCOUT_HITS: f64 = 8.0;
+/// ... that probability (its light then times its inverse): `cargo bench --bench solve -- mesh-scale`.
 pub(super) const OCCLUDED_KEEP: f64 = 0.25;
 /// A shot puts at most this times its flux on the triangles (point samples' overrating let through, against light made): `cargo test --test obj_files closed`.
 pub(super) const FLUX_MARGIN: f64 = 1.1;

@@ -110,6 +110,41 @@ fn sweeps_keep_a_closed_room_s_energy_balance() {
     assert!(elements.iter().all(|b| b.is_finite() && b.min_element() >= 0.0));
 }
 
+/// The same balance with parallelograms in the room: the floor (emitting) and the walls
+/// x = 0 and x = 1 as surfaces of 4 x 4 patches of 4 x 4 elements (vertex receivers),
+/// the ceiling and the walls y = 0 and y = 1 as 53 x 53 squares of two triangles.
+#[test]
+fn sweeps_land_on_parallelograms_and_keep_the_balance() {
+    let script = "gn_material wall radiosity reflect {0.5 0.5 0.5} emission {0 0 0}\n\
+                  gn_material floor radiosity reflect {0.5 0.5 0.5} emission {1 1 1}\n\
+                  gn_model floor recsurface {{0 0 0} {1 0 0} {0 1 0}} subdivide 4 4 elements 4 4 material floor\n\
+                  gn_model left recsurface {{0 0 0} {0 1 0} {0 0 1}} subdivide 4 4 elements 4 4 material wall\n\
+                  gn_model right recsurface {{1 0 0} {1 0 1} {1 1 0}} subdivide 4 4 elements 4 4 material wall\n\
+                  gn_camera c eye {0.5 0.5 0.5} lookat {0.5 0.5 0} up {0 1 0} shadows 1\n\
+                  gn_render c threshold 0.001 mesh fixed\n";
+    let mut scene = Scene::from_script(script, &Limits::default()).expect("a valid scene");
+    let faces = cube_faces(53, [0; 6]);
+    scene.meshes.extend(faces.into_iter().enumerate().filter(|(k, _)| (1..4).contains(k)).map(|(_, f)| f));
+    let mesh = Mesh::new(&scene);
+    assert_eq!(mesh.surfaces.len(), 3);
+    assert!(mesh.triangles.element_count() >= 16_384);
+    let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
+    assert_eq!(solution.stats.stop, Stop::Converged);
+    let tris = &mesh.triangles;
+    let elements = &solution.receiver_radiosity[mesh.receiver_count()..];
+    let on_triangles: f64 = elements.iter().enumerate().map(|(e, b)| b.x * tris.element_area(e)).sum();
+    let on_surfaces: f64 = (0..mesh.patch_count()).map(|p| solution.radiosity[p].x * mesh.patch_area[p]).sum();
+    let power = on_triangles + on_surfaces;
+    assert!((power - 2.0).abs() < 0.01, "radiosity power {power} ({on_surfaces} on the surfaces), not 2");
+    // The walls x = 0 and x = 1 see the room alike: their means agree within the noise.
+    let wall = |s: usize| {
+        let sm = &mesh.surfaces[s];
+        let range = sm.first_patch as usize..(sm.first_patch + sm.u * sm.v) as usize;
+        range.clone().map(|p| solution.radiosity[p].x).sum::<f64>() / range.len() as f64
+    };
+    assert!((wall(1) - wall(2)).abs() < 0.02 * wall(1), "the side walls at {} and {}", wall(1), wall(2));
+}
+
 #[test]
 fn sweeps_and_roulette_give_the_same_solution_on_one_thread_and_two() {
     let scene = lit_room();
