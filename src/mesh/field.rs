@@ -11,7 +11,8 @@
 use glam::DVec3;
 
 use super::plan::MAX_LEVEL;
-use super::{Mesh, PlanLayout};
+use super::triangles::{barycentric, elements_of, index_at, sub_triangle, MAX_TRIANGLE_LEVEL};
+use super::{Mesh, PlanLayout, Triangles};
 
 /// An element of a planned mesh, placed on its surface's lattice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -258,11 +259,57 @@ pub fn resample(planned: &Mesh, values: &[DVec3], display: &Mesh) -> (Vec<DVec3>
         }
         patches.extend(means);
     }
-    if triangles.len() == display.triangles.element_count() {
-        patches.extend(display.triangles.patch_means(triangles));
-        receivers.extend_from_slice(triangles);
-    }
+    let on_display = resample_triangles(&planned.triangles, triangles, &display.triangles);
+    patches.extend(display.triangles.patch_means(&on_display));
+    receivers.extend(on_display);
     (patches, receivers)
+}
+
+/// The values of `planned`'s triangle elements (`values`) on `display`'s, the same
+/// patches split to other levels: a display element takes the mean of the planned
+/// elements whose centroids it holds, or, where it is the finer, the planned element
+/// holding its centroid. Empty if the values do not fit the planned triangles.
+fn resample_triangles(planned: &Triangles, values: &[DVec3], display: &Triangles) -> Vec<DVec3> {
+    if values.len() != planned.element_count() || planned.patch_count() != display.patch_count() {
+        return Vec::new();
+    }
+    if planned.level == display.level {
+        return values.to_vec();
+    }
+    let mut out = vec![DVec3::ZERO; display.element_count()];
+    for p in 0..display.patch_count() {
+        let c = display.corners[p];
+        let (lp, ld) = (planned.level[p], display.level[p]);
+        let (pf, df) = (planned.first_element[p] as usize, display.first_element[p] as usize);
+        let at = |level: u8, k: usize| {
+            let s = sub_triangle(&c, level, k);
+            barycentric(&c, (s[0] + s[1] + s[2]) / 3.0)
+        };
+        if lp >= ld {
+            let per = (elements_of(lp) / elements_of(ld)) as f64;
+            for k in 0..elements_of(lp) {
+                let (u, v) = at(lp, k);
+                out[df + index_at(ld, u, v)] += values[pf + k] / per;
+            }
+        } else {
+            for k in 0..elements_of(ld) {
+                let (u, v) = at(ld, k);
+                out[df + k] = values[pf + index_at(lp, u, v)];
+            }
+        }
+    }
+    out
+}
+
+/// The display mesh's triangle levels for a planned solve: a triangle the plan splits
+/// (so one the adaptive rule may split deeper) at the finest level, shallower if that
+/// passes `DISPLAY_TOTAL` elements (never below its planned level); the others as planned.
+pub fn display_triangle_levels(plan: &super::Plan) -> Vec<u8> {
+    let count = |cap: u8| -> u64 {
+        plan.triangles.iter().map(|&l| elements_of(if l >= 1 { l.max(cap) } else { l }) as u64).sum()
+    };
+    let cap = (1..=MAX_TRIANGLE_LEVEL).rev().find(|&c| count(c) <= DISPLAY_TOTAL).unwrap_or(1);
+    plan.triangles.iter().map(|&l| if l >= 1 { l.max(cap) } else { l }).collect()
 }
 
 #[cfg(test)]

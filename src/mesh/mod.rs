@@ -275,14 +275,15 @@ impl Mesh {
     /// the user wrote it: its patches, their `elements` and its `receivers`.
     pub fn new(scene: &Scene) -> Mesh {
         let layout = scene.surfaces.iter().map(|s| (s.elements, s.elements.is_some() && s.vertex_receivers)).collect();
-        Mesh::with_elements(scene, layout)
+        Mesh::with_elements(scene, layout, &Triangles::planned_levels(scene))
     }
 
     /// Meshes each scene surface as its `subdivide` says, with the elements and receivers
-    /// given per surface (`None`: one element a patch, receiving at its centre).
-    pub fn with_elements(scene: &Scene, layout: Vec<(Option<[u32; 2]>, bool)>) -> Mesh {
+    /// given per surface (`None`: one element a patch, receiving at its centre), and each
+    /// triangle split to its level of `triangle_levels`.
+    pub fn with_elements(scene: &Scene, layout: Vec<(Option<[u32; 2]>, bool)>, triangle_levels: &[u8]) -> Mesh {
         let mut mesh = Mesh::empty();
-        mesh.triangles = Triangles::for_scene(scene);
+        mesh.triangles = Triangles::with_levels(scene, triangle_levels);
         for (index, (surface, (elements, vertex_receivers))) in scene.surfaces.iter().zip(layout).enumerate() {
             let [p0, p1, p2] = surface.corners;
             // Validation refused degenerate surfaces, so this cannot fail for a Scene.

@@ -87,6 +87,8 @@ impl SurfacePlan {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
     pub surfaces: Vec<SurfacePlan>,
+    /// Per triangle of the scene's meshes (in scene mesh order), its split level.
+    pub triangles: Vec<u8>,
 }
 
 impl Plan {
@@ -137,7 +139,7 @@ impl Plan {
                 SurfacePlan::uniform(patches, elements, true)
             })
             .collect();
-        Plan { surfaces }
+        Plan { surfaces, triangles: Triangles::planned_levels(scene) }
     }
 
     /// Refines the patches that face another surface across a gap narrower than their
@@ -235,7 +237,7 @@ impl Plan {
                 }
             }
         }
-        Some(Plan { surfaces })
+        Some(Plan { surfaces, triangles: mesh.triangles.level.clone() })
     }
 
     /// Raises each patch of `wanted` (surface, row-major patch) one level, then the
@@ -280,6 +282,28 @@ impl Plan {
     }
 }
 
+impl Plan {
+    /// Raises each triangle of `wanted` one level (to `MAX_TRIANGLE_LEVEL`), in the order
+    /// given, as long as the plan's elements and the triangles' stay within `budget`.
+    /// Returns how many were raised.
+    pub fn refine_triangles(&mut self, wanted: &[usize], budget: u64) -> usize {
+        let elements = |l: u8| crate::mesh::triangles::elements_of(l) as u64;
+        let mut total = self.element_count() + self.triangles.iter().map(|&l| elements(l)).sum::<u64>();
+        let mut raised = 0;
+        for &k in wanted {
+            let Some(level) = self.triangles.get(k).copied() else { continue };
+            let added = elements(level + 1) - elements(level);
+            if level >= crate::mesh::triangles::MAX_TRIANGLE_LEVEL || total + added > budget {
+                continue;
+            }
+            self.triangles[k] = level + 1;
+            total += added;
+            raised += 1;
+        }
+        raised
+    }
+}
+
 /// How many cells of about `size` a side of `length` takes (at least one).
 fn cells(length: f64, size: f64) -> u32 {
     ((length / size).round() as u32).max(1)
@@ -303,7 +327,7 @@ impl Mesh {
     /// patch grid and element grid, receiving at element centres).
     pub fn from_plan(scene: &Scene, plan: &Plan) -> Mesh {
         let mut mesh = Mesh::empty();
-        mesh.triangles = Triangles::for_scene(scene);
+        mesh.triangles = Triangles::with_levels(scene, &plan.triangles);
         let mut piece_of_patch = Vec::with_capacity(plan.surfaces.len());
         for (index, (surface, sp)) in scene.surfaces.iter().zip(&plan.surfaces).enumerate() {
             let [p0, p1, p2] = surface.corners;

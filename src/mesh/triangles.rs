@@ -52,44 +52,46 @@ pub struct Triangles {
 }
 
 impl Triangles {
-    /// The triangles of `scene` as its mesh mode splits them: with `mesh fixed` each
-    /// triangle is one element (the user's mesh); with `mesh adaptive` split to the
-    /// automatic plan's base element size.
-    pub fn for_scene(scene: &Scene) -> Triangles {
+    /// Per triangle of `scene` (in scene mesh order), the level its mesh mode starts it
+    /// at: 0 with `mesh fixed`; with `mesh adaptive` split until its longest edge is at
+    /// most the plan's base element (to `MAX_TRIANGLE_LEVEL`, and no deeper than keeps the
+    /// elements within the scene's `budget`).
+    pub fn planned_levels(scene: &Scene) -> Vec<u8> {
         let element = match scene.solve.mesh {
             MeshMode::Fixed => None,
             MeshMode::Adaptive => Some(super::plan::scene_size(scene) / super::plan::ELEMENTS_ACROSS_SCENE),
         };
-        let mut t = Triangles::new(scene, element);
+        levels_for(scene, element)
+    }
+
+    /// The triangles of `scene` split to `levels` (one a triangle, in scene mesh order),
+    /// grouped as its mesh mode groups them.
+    pub fn with_levels(scene: &Scene, levels: &[u8]) -> Triangles {
+        let mut t = Triangles::split(scene, levels);
         let emits: Vec<bool> = (0..t.patch_count())
             .map(|p| scene.materials[t.material[t.patch_mesh[p] as usize] as usize].emission.max_element() > 0.0)
             .collect();
-        t.make_groups(element.map(|e| e * super::plan::ELEMENTS_PER_PATCH), &|p| emits[p]);
+        let cell = match scene.solve.mesh {
+            MeshMode::Fixed => None,
+            MeshMode::Adaptive => Some(
+                super::plan::scene_size(scene) / super::plan::ELEMENTS_ACROSS_SCENE * super::plan::ELEMENTS_PER_PATCH,
+            ),
+        };
+        t.make_groups(cell, &|p| emits[p]);
         t
     }
 
     /// The triangles of `scene`, each split until its longest edge is at most about
-    /// `element` (to `MAX_TRIANGLE_LEVEL`, and no deeper than keeps the elements within
-    /// the scene's `budget`); `None` keeps every triangle one element.
+    /// `element` (as `planned_levels`); `None` keeps every triangle one element. Not
+    /// grouped.
     pub fn new(scene: &Scene, element: Option<f64>) -> Triangles {
-        let wanted = |c: &[DVec3; 3]| match element {
-            Some(e) if e > 0.0 && longest_edge(c) > e => {
-                ((longest_edge(c) / e).log2().ceil() as u8).min(MAX_TRIANGLE_LEVEL)
-            }
-            _ => 0,
-        };
-        // The deepest split every triangle may take within the budget.
-        let mut count = [0u64; MAX_TRIANGLE_LEVEL as usize + 1];
-        for m in &scene.meshes {
-            for k in 0..m.triangles.len() {
-                count[usize::from(wanted(&m.corners(k)))] += 1;
-            }
-        }
-        let elements_within = |cap: u8| {
-            (0..=MAX_TRIANGLE_LEVEL).map(|l| count[usize::from(l)] * elements_of(l.min(cap)) as u64).sum::<u64>()
-        };
-        let cap = (0..=MAX_TRIANGLE_LEVEL).rev().find(|&c| elements_within(c) <= scene.solve.budget).unwrap_or(0);
+        Triangles::split(scene, &levels_for(scene, element))
+    }
+
+    /// The triangles of `scene`, triangle k split to `levels[k]` (0 past the end).
+    fn split(scene: &Scene, levels: &[u8]) -> Triangles {
         let mut t = Triangles::default();
+        let mut k_all = 0;
         for m in &scene.meshes {
             t.material.push(m.material as u32);
             t.first_patch.push(t.corners.len() as u32);
@@ -98,7 +100,8 @@ impl Triangles {
             for (k, tri) in m.triangles.iter().enumerate() {
                 let c = m.corners(k);
                 let cross = (c[1] - c[0]).cross(c[2] - c[0]);
-                let level = wanted(&c).min(cap);
+                let level = levels.get(k_all).copied().unwrap_or(0).min(MAX_TRIANGLE_LEVEL);
+                k_all += 1;
                 t.corners.push(c);
                 t.normal.push(cross.normalize_or_zero());
                 t.area.push(0.5 * cross.length());
@@ -214,6 +217,28 @@ impl Triangles {
     }
 }
 
+/// Per triangle of `scene`, the level that splits it until its longest edge is at most
+/// about `element` (to `MAX_TRIANGLE_LEVEL`), no deeper than keeps the elements within
+/// the scene's `budget`; all 0 for `None`.
+fn levels_for(scene: &Scene, element: Option<f64>) -> Vec<u8> {
+    let wanted = |c: &[DVec3; 3]| match element {
+        Some(e) if e > 0.0 && longest_edge(c) > e => {
+            ((longest_edge(c) / e).log2().ceil() as u8).min(MAX_TRIANGLE_LEVEL)
+        }
+        _ => 0,
+    };
+    let levels: Vec<u8> =
+        scene.meshes.iter().flat_map(|m| (0..m.triangles.len()).map(|k| wanted(&m.corners(k)))).collect();
+    let mut count = [0u64; MAX_TRIANGLE_LEVEL as usize + 1];
+    for &l in &levels {
+        count[usize::from(l)] += 1;
+    }
+    let elements_within =
+        |cap: u8| (0..=MAX_TRIANGLE_LEVEL).map(|l| count[usize::from(l)] * elements_of(l.min(cap)) as u64).sum::<u64>();
+    let cap = (0..=MAX_TRIANGLE_LEVEL).rev().find(|&c| elements_within(c) <= scene.solve.budget).unwrap_or(0);
+    levels.into_iter().map(|l| l.min(cap)).collect()
+}
+
 /// Which element of a triangle split to `level` holds the point of barycentric
 /// coordinates (u, v), as an index among its elements.
 pub fn index_at(level: u8, u: f64, v: f64) -> usize {
@@ -225,6 +250,15 @@ pub fn index_at(level: u8, u: f64, v: f64) -> usize {
     // In cell (i, j) the upright triangle is fx + fy <= 1, the inverted one beyond.
     let inverted = fx + fy > 1.0 && i + j < n - 1;
     row_start(n, j) + 2 * i as usize + usize::from(inverted)
+}
+
+/// Barycentric coordinates (along edges 0->1 and 0->2) of a point of triangle `c`'s plane.
+pub fn barycentric(c: &[DVec3; 3], x: DVec3) -> (f64, f64) {
+    let (e1, e2, d) = (c[1] - c[0], c[2] - c[0], x - c[0]);
+    let (a, b, cc) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let (p, q) = (d.dot(e1), d.dot(e2));
+    let det = a * cc - b * b;
+    ((cc * p - b * q) / det, (a * q - b * p) / det)
 }
 
 /// The signed axis nearest `n`: 0 +x, 1 -x, 2 +y, 3 -y, 4 +z, 5 -z.

@@ -13,7 +13,7 @@ use std::convert::Infallible;
 use std::time::Instant;
 
 use crate::export::{patches, Product};
-use crate::mesh::field::{display_layout, resample};
+use crate::mesh::field::{display_layout, display_triangle_levels, resample};
 use crate::mesh::{Mesh, Plan};
 use crate::render::{Backlog, Frames, Image, Renderer};
 use crate::scene::{MeshMode, Scene};
@@ -76,7 +76,7 @@ impl<'s> Pipeline<'s> {
             MeshMode::Fixed => Pipeline { scene, mesh: Mesh::new(scene), plan: None, config },
             MeshMode::Adaptive => {
                 let plan = Plan::automatic(scene);
-                let mesh = Mesh::with_elements(scene, display_layout(scene, &plan));
+                let mesh = Mesh::with_elements(scene, display_layout(scene, &plan), &display_triangle_levels(&plan));
                 Pipeline { scene, mesh, plan: Some(plan), config }
             }
         }

@@ -72,7 +72,9 @@ impl Run<'_> {
             }
             round += 1;
             let wanted = to_refine(&solver, &plan, self.refinement.tolerance);
-            if plan.refine(&wanted, self.refinement.budget) == 0 {
+            let raised = plan.refine(&wanted, self.refinement.budget);
+            let triangles = triangles_to_refine(&solver, self.refinement.tolerance);
+            if raised + plan.refine_triangles(&triangles, self.refinement.budget) == 0 {
                 continue;
             }
             let mesh = Mesh::from_plan(self.scene, &plan);
@@ -146,4 +148,83 @@ pub(super) fn to_refine(solver: &Solver, plan: &Plan, tolerance: f64) -> Vec<(us
     }
     wanted.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.2).cmp(&(b.1, b.2))));
     wanted.into_iter().map(|(_, s, k)| (s, k)).collect()
+}
+
+/// The triangle patches to refine, worst first: those split into elements whose light
+/// (the mean of the three channels) departs from the plane that best fits it over the
+/// patch (least squares over the elements' centroids: a linear change is what Gouraud
+/// shading already gets right) by more than `tolerance` times their mesh's mean radiosity
+/// (at least `DARK` times the triangles' mean): a shadow's edge or a bend across the patch.
+pub(super) fn triangles_to_refine(solver: &Solver, tolerance: f64) -> Vec<usize> {
+    let tris = &solver.mesh().triangles;
+    let values = solver.triangle_element_radiosity();
+    let light = |v: DVec3| v.element_sum() / 3.0;
+    let meshes = tris.first_patch.len().saturating_sub(1);
+    let mut mean = vec![(0.0, 0.0); meshes];
+    for p in 0..tris.patch_count() {
+        let m = &mut mean[tris.patch_mesh[p] as usize];
+        let a = tris.area[p] / tris.elements(p).len() as f64;
+        m.0 += tris.elements(p).map(|e| light(values[e]) * a).sum::<f64>();
+        m.1 += tris.area[p];
+    }
+    let (sum, area) = mean.iter().fold((0.0, 0.0), |(s, a), m| (s + m.0, a + m.1));
+    if area <= 0.0 || sum <= 0.0 {
+        return Vec::new();
+    }
+    let floor = DARK * sum / area;
+    let mut wanted: Vec<(f64, usize)> = (0..tris.patch_count())
+        .filter(|&p| tris.level[p] >= 1 && tris.level[p] < crate::mesh::triangles::MAX_TRIANGLE_LEVEL)
+        .filter_map(|p| {
+            let points: Vec<(DVec3, f64)> =
+                tris.elements(p).map(|e| (tris.element_center[e], light(values[e]))).collect();
+            let departure = off_plane(&tris.corners[p], &points);
+            let (s, a) = mean[tris.patch_mesh[p] as usize];
+            let limit = tolerance * (s / a.max(f64::MIN_POSITIVE)).max(floor);
+            (departure > limit).then_some((departure, p))
+        })
+        .collect();
+    wanted.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    wanted.into_iter().map(|(_, p)| p).collect()
+}
+
+/// The largest departure of `points` (a position in triangle `c` and a value) from the
+/// plane a + b s + c t (s, t along the triangle's edges 0->1 and 0->2) fitted to them by
+/// least squares.
+fn off_plane(c: &[DVec3; 3], points: &[(DVec3, f64)]) -> f64 {
+    let at: Vec<(f64, f64, f64)> = points
+        .iter()
+        .map(|&(x, v)| {
+            let (s, t) = crate::mesh::triangles::barycentric(c, x);
+            (s, t, v)
+        })
+        .collect();
+    // The normal equations of the fit, solved by Cramer's rule.
+    let mut m = [[0.0f64; 3]; 3];
+    let mut r = [0.0f64; 3];
+    for &(s, t, v) in &at {
+        let row = [1.0, s, t];
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] += row[i] * row[j];
+            }
+            r[i] += row[i] * v;
+        }
+    }
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&m);
+    if d.abs() < 1e-12 {
+        return 0.0;
+    }
+    let solve = |k: usize| {
+        let mut mk = m;
+        for (i, row) in mk.iter_mut().enumerate() {
+            row[k] = r[i];
+        }
+        det(&mk) / d
+    };
+    let (a, b, cc) = (solve(0), solve(1), solve(2));
+    at.iter().map(|&(s, t, v)| (v - (a + b * s + cc * t)).abs()).fold(0.0, f64::max)
 }

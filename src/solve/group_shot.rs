@@ -42,68 +42,28 @@ impl Solver<'_> {
         let coarse = super::coarse::is_coarse_shot(mesh, self.unshot_fraction());
         let near = if coarse { COARSE_SHOT_NEAR } else { NEAR };
         let mut updates = 0;
-        if let [p] = *patches {
-            let p = p as usize;
+        // A group of one patch shoots as its triangle (a needle too thin to make the
+        // parallelogram its receiving steps take shoots as a group).
+        let single = match *patches {
+            [p] => ShooterPlace::triangle(tris, p as usize).map(|place| (p as usize, place)),
+            _ => None,
+        };
+        if let Some((p, place)) = single {
             let w = omega(p, &self.triangles.reflect, self.relaxation);
             prepare_triangle_shooter(&mut self.shooter, tris, &self.triangles.element_unshot, p, self.shadow_rays, w);
             self.triangles.shot(tris, g, self.relaxation);
             self.shooter.near = near;
-            let c = tris.corners[p];
-            if let Some(shape) = Parallelogram::new(c[0], c[1], c[2]) {
-                let place =
-                    ShooterPlace { surface: None, shape, corners: [c[0], c[1], c[2], c[2]], normal: tris.normal[p] };
-                updates += self.receive(&place, coarse);
-                updates += self.triangles_receive_shooter(&place, Some(g));
-            }
+            updates += self.receive(&place, coarse);
+            updates += self.triangles_receive_shooter(&place, Some(g));
         } else {
             let weights: Vec<f64> =
                 patches.iter().map(|&p| omega(p as usize, &self.triangles.reflect, self.relaxation)).collect();
-            let squares = squares(tris, &self.triangles.unshot, g, &weights);
-            // Near receivers see each patch on its own.
-            let patch_emitters: Vec<Emitter> = patches
-                .iter()
-                .zip(&weights)
-                .map(|(&p, &w)| {
-                    let (p, c) = (p as usize, tris.corners[p as usize]);
-                    Emitter {
-                        shape: [c[0], c[1], c[2], c[2], c[2], c[2]],
-                        len: 3,
-                        normal: tris.normal[p],
-                        power: w * self.triangles.unshot[p],
-                    }
-                })
-                .collect();
+            let light = GroupLight::new(tris, g, &self.triangles.unshot, &weights);
             // What the group keeps is set before it receives: its own patches see its
             // squares too, and what they get of them is new unshot light.
             self.triangles.shot(tris, g, self.relaxation);
-            updates += self.receive_squares(&squares, g, near, coarse);
-            let emitters: Vec<Emitter> = squares
-                .iter()
-                .map(|sq| Emitter {
-                    shape: [sq.corners[0], sq.corners[1], sq.corners[2], sq.corners[3], sq.corners[3], sq.corners[3]],
-                    len: 4,
-                    normal: sq.normal,
-                    power: sq.power,
-                })
-                .collect();
-            let targets: Vec<DVec3> = squares.iter().map(|sq| sq.center).collect();
-            let flux: Vec<f64> = squares.iter().map(|sq| sq.power.abs().element_sum() * sq.side * sq.side).collect();
-            let total: f64 = flux.iter().sum();
-            let shares: Vec<f64> = flux.iter().map(|f| if total > 0.0 { f / total } else { 0.0 }).collect();
-            let b = tris.group_bounds[g];
-            let source = Source {
-                far: &emitters,
-                near: &patch_emitters,
-                near_apart: true,
-                center: b.centroid(),
-                size: tris.group_size[g],
-                bounds: b,
-                targets: &targets,
-                weights: &shares,
-                group: Some(g),
-                surface: None,
-                plane: None,
-            };
+            updates += self.receive_squares(&light.squares, g, near, coarse);
+            let source = light.source(tris, g);
             let roulette = self.roulette();
             updates += triangles::receive(
                 mesh,
@@ -148,14 +108,36 @@ impl Solver<'_> {
         if self.mesh.triangles.is_empty() {
             return 0;
         }
-        let shot = &self.shooter;
+        let light = ShooterLight::new(&self.shooter, place);
+        let source = light.source(&self.shooter, place, group);
+        let (mesh, roulette) = (self.mesh, self.roulette());
+        triangles::receive(mesh, &self.occluders, &mut self.triangles, &source, self.shadow_rays, self.scale, roulette)
+    }
+}
+
+/// What a prepared shooter (a patch or a triangle) sends, as the triangles see it: its
+/// whole for far receivers, its finest blocks for near ones.
+pub(super) struct ShooterLight {
+    far: [Emitter; 1],
+    near: Vec<Emitter>,
+}
+
+impl ShooterLight {
+    pub(super) fn new(shot: &Shooter, place: &ShooterPlace) -> ShooterLight {
         let finest = &shot.blocks[shot.level_start[shot.levels - 1]..shot.level_start[shot.levels]];
-        let far = [Emitter::of_block(&shot.blocks[0], place.normal)];
-        let near: Vec<Emitter> = finest.iter().map(|b| Emitter::of_block(b, place.normal)).collect();
+        ShooterLight {
+            far: [Emitter::of_block(&shot.blocks[0], place.normal)],
+            near: finest.iter().map(|b| Emitter::of_block(b, place.normal)).collect(),
+        }
+    }
+
+    /// The source of `shot` (this light's shooter) at `place`, from triangle group `group`
+    /// if it is one.
+    pub(super) fn source<'a>(&'a self, shot: &'a Shooter, place: &ShooterPlace, group: Option<usize>) -> Source<'a> {
         let count = shot.sample_count.max(1);
-        let source = Source {
-            far: &far,
-            near: &near,
+        Source {
+            far: &self.far,
+            near: &self.near,
             near_apart: false,
             center: shot.blocks[0].center,
             size: shot.blocks[0].size,
@@ -165,9 +147,71 @@ impl Solver<'_> {
             group,
             surface: place.surface,
             plane: Some((place.corners[0], place.normal)),
-        };
-        let (mesh, roulette) = (self.mesh, self.roulette());
-        triangles::receive(mesh, &self.occluders, &mut self.triangles, &source, self.shadow_rays, self.scale, roulette)
+        }
+    }
+}
+
+/// What a group of several patches sends, as the triangles see it: its squares (for far
+/// receivers, with their centres as ray targets, weighted by flux) and its patches (for
+/// near ones).
+pub(super) struct GroupLight {
+    squares: Vec<Square>,
+    far: Vec<Emitter>,
+    near: Vec<Emitter>,
+    targets: Vec<DVec3>,
+    shares: Vec<f64>,
+}
+
+impl GroupLight {
+    /// Group `g` sending `light` (per patch) times `omega` (per patch, in the group's order).
+    pub(super) fn new(tris: &Triangles, g: usize, light: &[DVec3], omega: &[f64]) -> GroupLight {
+        let squares = squares(tris, light, g, omega);
+        let near = tris
+            .group(g)
+            .iter()
+            .zip(omega)
+            .map(|(&p, &w)| {
+                let (p, c) = (p as usize, tris.corners[p as usize]);
+                Emitter {
+                    shape: [c[0], c[1], c[2], c[2], c[2], c[2]],
+                    len: 3,
+                    normal: tris.normal[p],
+                    power: w * light[p],
+                }
+            })
+            .collect();
+        let far = squares
+            .iter()
+            .map(|sq| Emitter {
+                shape: [sq.corners[0], sq.corners[1], sq.corners[2], sq.corners[3], sq.corners[3], sq.corners[3]],
+                len: 4,
+                normal: sq.normal,
+                power: sq.power,
+            })
+            .collect();
+        let targets = squares.iter().map(|sq| sq.center).collect();
+        let flux: Vec<f64> = squares.iter().map(|sq| sq.power.abs().element_sum() * sq.side * sq.side).collect();
+        let total: f64 = flux.iter().sum();
+        let shares = flux.iter().map(|f| if total > 0.0 { f / total } else { 0.0 }).collect();
+        GroupLight { squares, far, near, targets, shares }
+    }
+
+    /// The source the triangles receive from group `g` sending this light.
+    pub(super) fn source<'a>(&'a self, tris: &Triangles, g: usize) -> Source<'a> {
+        let b = tris.group_bounds[g];
+        Source {
+            far: &self.far,
+            near: &self.near,
+            near_apart: true,
+            center: b.centroid(),
+            size: tris.group_size[g],
+            bounds: b,
+            targets: &self.targets,
+            weights: &self.shares,
+            group: Some(g),
+            surface: None,
+            plane: None,
+        }
     }
 }
 

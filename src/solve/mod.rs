@@ -66,6 +66,7 @@ mod straddle;
 mod surfaces;
 mod sweep;
 mod tile;
+mod triangle_remesh;
 mod triangles;
 mod tuning;
 

@@ -57,8 +57,8 @@ impl<'m> Solver<'m> {
         let triangles = self.triangles;
         let mut new = Solver::new(scene, mesh);
         new.relaxation = old.relaxation;
-        // The triangles are not refined: they keep their light.
-        new.triangles = triangles;
+        // Refined triangles' elements start with their parents' light.
+        new.triangles = triangles.moved(&old.mesh.triangles, &mesh.triangles);
         // Each refined patch's elements start at their emission (kept), then take what
         // they re-gather; meanwhile their unshot light holds their parent's shot light,
         // which every patch re-gathers from.
@@ -137,7 +137,7 @@ impl<'m> Solver<'m> {
             new.patch_power[patch] = size / n * mesh.patch_area[patch];
         }
         new.shots = old.shots;
-        new.receiver_updates += old.receiver_updates;
+        new.receiver_updates += old.receiver_updates + new.regather_direct(&old.mesh.triangles);
         new.find_next();
         new
     }

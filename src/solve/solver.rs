@@ -170,6 +170,11 @@ impl<'m> Solver<'m> {
         out
     }
 
+    /// Radiosity per triangle element so far.
+    pub fn triangle_element_radiosity(&self) -> &[DVec3] {
+        &self.triangles.element_radiosity
+    }
+
     /// Unshot radiosity per patch (negative where overshooting sent more than came in).
     pub fn unshot(&self) -> &[DVec3] {
         &self.unshot

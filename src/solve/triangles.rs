@@ -14,7 +14,7 @@ use super::shooter::{Block, Shooter};
 use super::tuning::{FLUX_MARGIN, MAX_LEVEL, NEAR, OCCLUDED_KEEP, SCOUT_HITS, SCOUT_RAYS};
 use super::visibility::{self, Occluders};
 use crate::geom::{Aabb, Ray};
-use crate::mesh::triangles::{elements_of, index_at, longest_edge, sub_triangle};
+use crate::mesh::triangles::{barycentric, elements_of, index_at, longest_edge, sub_triangle};
 use crate::mesh::{Mesh, Triangles};
 use crate::scene::Scene;
 
@@ -81,6 +81,35 @@ impl TriangleLight {
         }
         self.group_power[g] = tris.group(g).iter().map(|&p| self.power[p as usize]).sum();
         self.emission_unshot[g] = false;
+    }
+
+    /// This light moved from triangles `old` onto `new`, the same patches split as deep
+    /// or deeper: an element of a deeper patch starts with the radiosity and unshot
+    /// radiosity of the old element holding its centroid (the same light on the same
+    /// area); the patches' means and the groups' powers follow.
+    pub(super) fn moved(mut self, old: &Triangles, new: &Triangles) -> TriangleLight {
+        if new.element_count() == old.element_count() {
+            return self;
+        }
+        let mut radiosity = Vec::with_capacity(new.element_count());
+        let mut unshot = Vec::with_capacity(new.element_count());
+        for p in 0..new.patch_count() {
+            let (from, to) = (old.level[p], new.level[p]);
+            let first = old.first_element[p] as usize;
+            for k in 0..elements_of(to) {
+                let s = sub_triangle(&new.corners[p], to, k);
+                let (u, v) = barycentric(&new.corners[p], (s[0] + s[1] + s[2]) / 3.0);
+                let parent = first + if from == to { k } else { index_at(from, u, v) };
+                radiosity.push(self.element_radiosity[parent]);
+                unshot.push(self.element_unshot[parent]);
+            }
+        }
+        (self.element_radiosity, self.element_unshot) = (radiosity, unshot);
+        for p in 0..new.patch_count() {
+            self.refresh_patch(new, p);
+        }
+        self.update_group_power(new);
+        self
     }
 
     /// Patch `p`'s radiosity, unshot radiosity and unshot power from its elements'.
@@ -183,15 +212,6 @@ pub(super) fn prepare_triangle_shooter(
     shot.passes = tris.patch_group.get(p).copied();
 }
 
-/// Barycentric coordinates (along edges 0->1 and 0->2) of a point of triangle `c`'s plane.
-fn barycentric(c: &[DVec3; 3], x: DVec3) -> (f64, f64) {
-    let (e1, e2, d) = (c[1] - c[0], c[2] - c[0], x - c[0]);
-    let (a, b, cc) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
-    let (p, q) = (d.dot(e1), d.dot(e2));
-    let det = a * cc - b * b;
-    ((cc * p - b * q) / det, (a * q - b * p) / det)
-}
-
 /// A polygon of light, as the triangle elements see a shot.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Emitter {
@@ -237,6 +257,13 @@ pub(super) struct Source<'a> {
     pub(super) plane: Option<(DVec3, DVec3)>,
 }
 
+impl Source<'_> {
+    /// The flux it sends (over channels, by size).
+    pub(super) fn flux(&self) -> f64 {
+        self.far.iter().map(|b| b.power.abs().element_sum() * polygon_area(b.shape())).sum()
+    }
+}
+
 /// Russian roulette on the tree over the groups (`Triangles::group_nodes`): a node that
 /// can get at most less than `quantum` of the shot's flux (by its box's solid angle
 /// from the shooter's box) is passed over, but with probability bound / quantum, when
@@ -262,7 +289,7 @@ pub(super) fn receive(
     roulette: Roulette,
 ) -> u64 {
     let tris = &mesh.triangles;
-    let flux: f64 = source.far.iter().map(|b| b.power.abs().element_sum() * polygon_area(b.shape())).sum();
+    let flux = source.flux();
     if tris.group_nodes().is_empty() || flux.is_nan() || flux <= 0.0 {
         return 0;
     }
@@ -330,6 +357,20 @@ pub(super) fn receive(
     updated
 }
 
+/// The irradiance `source` sends to each element of `elements` (its centroid, normal and
+/// corners), every one evaluated (no roulette): for re-gathering onto refined elements.
+pub(super) fn irradiance_at(
+    mesh: &Mesh,
+    occluders: &Occluders,
+    light: &TriangleLight,
+    source: &Source,
+    (rays, scale): (u8, f64),
+    elements: &[(DVec3, DVec3, [DVec3; 3])],
+) -> Vec<DVec3> {
+    let ctx = Ctx { mesh, occluders, light, source, rays, scale };
+    elements.par_iter().with_min_len(64).map(|(x, n, c)| ctx.irradiance_at(*x, *n, c)).collect()
+}
+
 /// What every group and element of a shot reads.
 struct Ctx<'a> {
     mesh: &'a Mesh,
@@ -349,8 +390,10 @@ impl Ctx<'_> {
         let scouted = (roulette.quantum > 0.0).then(|| self.scout(roulette.seed));
         let seen = scouted.as_deref();
         let mut out = Vec::new();
-        let mut stack = vec![(0u32, 1.0f64)];
-        while let Some((k, w)) = stack.pop() {
+        // Each node with its weight and whether an ancestor was kept as hidden (the rule
+        // plays once a path, so weights do not grow by its inverse at every level).
+        let mut stack = vec![(0u32, 1.0f64, false)];
+        while let Some((k, w, hidden)) = stack.pop() {
             let node = &nodes[k as usize];
             if self.source.plane.is_some_and(|(x, n)| behind(&node.bounds, x, n)) {
                 continue;
@@ -367,23 +410,23 @@ impl Ctx<'_> {
             // A node none of the shot's scouting rays hit, though `SCOUT_HITS` of them
             // would have were it in full sight, is most likely hidden (behind walls): it
             // is played for too, at `OCCLUDED_KEEP`.
-            let w = match seen {
-                Some(seen) if seen[node.end as usize] == seen[node.first as usize] => {
+            let (w, hidden) = match seen {
+                Some(seen) if !hidden && seen[node.end as usize] == seen[node.first as usize] => {
                     let expected = SCOUT_RAYS as f64 * flux_bound(1.0, &self.source.bounds, &node.bounds);
                     if expected < SCOUT_HITS {
-                        w
+                        (w, false)
                     } else if uniform(roulette.seed ^ 0x5EED, k) < OCCLUDED_KEEP {
-                        w / OCCLUDED_KEEP
+                        (w / OCCLUDED_KEEP, true)
                     } else {
                         continue;
                     }
                 }
-                _ => w,
+                _ => (w, hidden),
             };
             match node.children {
                 Some([a, b]) => {
-                    stack.push((b, w));
-                    stack.push((a, w));
+                    stack.push((b, w, hidden));
+                    stack.push((a, w, hidden));
                 }
                 None => out.push((node.first, w)),
             }
@@ -441,9 +484,12 @@ impl Ctx<'_> {
         if self.light.reflect[p].max_element() <= 0.0 {
             return DVec3::ZERO;
         }
-        let (x, n) = (tris.element_center[e], tris.normal[p]);
-        let corners = tris.element_corners(e);
-        let size = longest_edge(&corners);
+        self.irradiance_at(tris.element_center[e], tris.normal[p], &tris.element_corners(e))
+    }
+
+    /// The irradiance the shot sends to an element at `x` facing `n` with `corners`.
+    fn irradiance_at(&self, x: DVec3, n: DVec3, corners: &[DVec3; 3]) -> DVec3 {
+        let size = longest_edge(corners);
         let source = self.source;
         let far = (x - source.center).length() >= NEAR * source.size;
         let emitters = if far { source.far } else { source.near };
@@ -452,7 +498,7 @@ impl Ctx<'_> {
         if !far && source.near_apart {
             for b in emitters {
                 if b.power != DVec3::ZERO {
-                    let f = element_form_factor(x, n, &corners, size, b);
+                    let f = element_form_factor(x, n, corners, size, b);
                     if f > 0.0 && (self.rays == 0 || self.clear(origin, centroid(b.shape()), None)) {
                         gathered += b.power * f;
                     }
@@ -462,7 +508,7 @@ impl Ctx<'_> {
         }
         for b in emitters {
             if b.power != DVec3::ZERO {
-                gathered += b.power * element_form_factor(x, n, &corners, size, b);
+                gathered += b.power * element_form_factor(x, n, corners, size, b);
             }
         }
         if gathered == DVec3::ZERO || self.rays == 0 {
@@ -487,25 +533,42 @@ impl Ctx<'_> {
     }
 
     /// Whether nothing blocks the segment from `origin` to `target`: no surface but the
-    /// shooting one, no triangle but group `passes`'s. A ray to a group's point stops at
-    /// the group's reach (half its box's diagonal) before it: the group's own triangles,
-    /// which it passes, are where the slow part of the trace would be.
+    /// shooting one, no triangle but group `passes`'s. For a group of several patches
+    /// (whose squares' centres lie among them) the triangles are tested only up to where
+    /// the segment enters the group's box: inside it the group's own triangles, which it
+    /// passes, are where the slow part of the trace would be.
     fn clear(&self, origin: DVec3, target: DVec3, passes: Option<usize>) -> bool {
         let source = self.source;
         let tris = &self.mesh.triangles;
         let ray = Ray::new(origin, target - origin);
-        let end = match passes {
-            Some(g) => {
-                let reach = 0.5 * tris.group_bounds[g].extent().length();
-                1.0 - (reach / (target - origin).length()).min(0.5)
-            }
-            None => 1.0,
-        };
         let skip_surface = |k: usize| Some(k) == source.surface;
-        let by_surface =
-            self.occluders.bvh().any_hit(&ray, visibility::T_EPS, end - visibility::T_EPS, skip_surface).is_some();
-        !by_surface && !tris.blocks_until(&ray, end, |p| Some(tris.patch_group[p] as usize) == passes)
+        if self.occluders.bvh().any_hit(&ray, visibility::T_EPS, 1.0 - visibility::T_EPS, skip_surface).is_some() {
+            return false;
+        }
+        let end = match passes {
+            Some(g) if tris.group(g).len() > 1 => entry(&ray, &tris.group_bounds[g]).unwrap_or(1.0),
+            _ => 1.0,
+        };
+        !tris.blocks_until(&ray, end, |p| Some(tris.patch_group[p] as usize) == passes)
     }
+}
+
+/// Where `ray` (t in [0, 1]) enters box `b`: 0 if it starts inside, `None` if it misses.
+fn entry(ray: &Ray, b: &Aabb) -> Option<f64> {
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for a in 0..3 {
+        let (o, d) = (ray.origin[a], ray.dir[a]);
+        if d.abs() < f64::MIN_POSITIVE {
+            if o < b.min[a] || o > b.max[a] {
+                return None;
+            }
+            continue;
+        }
+        let (t0, t1) = ((b.min[a] - o) / d, (b.max[a] - o) / d);
+        lo = lo.max(t0.min(t1));
+        hi = hi.min(t0.max(t1));
+    }
+    (lo <= hi).then_some(lo)
 }
 
 /// The form factor from an element (centroid `x`, normal `n`, `corners`, longest edge
@@ -530,7 +593,7 @@ fn element_form_factor(x: DVec3, n: DVec3, corners: &[DVec3; 3], size: f64, b: &
 /// An upper bound of the flux a shooter in box `from` sending `flux` puts on anything in
 /// box `to`: a diffuse emitter's intensity is at most its flux over pi in any direction,
 /// and the box subtends at most its largest projected area over the squared distance.
-fn flux_bound(flux: f64, from: &Aabb, to: &Aabb) -> f64 {
+pub(super) fn flux_bound(flux: f64, from: &Aabb, to: &Aabb) -> f64 {
     let d = from.distance(to);
     let e = to.extent();
     let projected = DVec3::new(e.y * e.z, e.x * e.z, e.x * e.y).length();

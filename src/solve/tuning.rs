@@ -53,7 +53,7 @@ pub(super) const LARGE_MESH: usize = 16_384;
 pub(super) const SCOUT_RAYS: u32 = 4096;
 /// A node of triangles none of them hit, though this many would in full sight (its box's solid angle), gets the shot with `OCCLUDED_KEEP` (noise where a box's bound overrates its sight, against time): `cargo bench --bench solve -- mesh-scale`.
 pub(super) const SCOUT_HITS: f64 = 8.0;
-/// ... that probability (its light then times its inverse): `cargo bench --bench solve -- mesh-scale`.
-pub(super) const OCCLUDED_KEEP: f64 = 0.25;
+/// ... that probability (its light then times its inverse; once on a path from the root, so weights stay at most its inverse): `cargo bench --bench solve -- mesh-scale`.
+pub(super) const OCCLUDED_KEEP: f64 = 0.0625;
 /// A shot puts at most this times its flux on the triangles (point samples' overrating let through, against light made): `cargo test --test obj_files closed`.
 pub(super) const FLUX_MARGIN: f64 = 1.1;

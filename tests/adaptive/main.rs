@@ -12,6 +12,7 @@ mod scenes;
 mod closed_forms;
 mod images;
 mod process;
+mod triangles;
 
 use std::convert::Infallible;
 

@@ -65,6 +65,37 @@ fn a_triangle_blocks_light_in_a_scene_of_triangles_alone() {
     assert!(umbra > 100 && lit > 100, "{umbra} in the umbra, {lit} lit");
 }
 
+/// A large triangle lamp (6 m across, at height 2) and a black square close under it (at
+/// 1.5, 5 m a side): a floor point under the square's middle sees none of the lamp (every
+/// ray to it crosses the square), whichever half of the ray the square is in.
+#[test]
+fn a_blocker_close_under_a_large_triangle_lamp_shadows_the_floor() {
+    let script = "gn_material lamp radiosity reflect {0 0 0} emission {1 1 1}\n\
+                  gn_material floor radiosity reflect {0.5 0.5 0.5} emission {0 0 0}\n\
+                  gn_material black radiosity reflect {0 0 0} emission {0 0 0}\n\
+                  gn_model lamp polygon {{-3 -3 2} {0 3 2} {3 -3 2}} material lamp\n\
+                  gn_model blocker polygon {{-2.5 -2.75 1.5} {2.5 -2.75 1.5} {2.5 2.25 1.5} {-2.5 2.25 1.5}} material black\n\
+                  gn_camera c eye {0 -5 1} lookat {0 0 1} up {0 0 1} shadows 4\n\
+                  gn_render c threshold 0.0001\n";
+    let mut scene = Scene::from_script(script, &Limits::default()).expect("a valid scene");
+    let v = DVec3::new;
+    scene.meshes.push(grid("floor", 1, v(-2.0, -3.0, 0.0), v(4.0, 0.0, 0.0), v(0.0, 4.0, 0.0), 20));
+    let mesh = Mesh::new(&scene);
+    let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
+    let tris = &mesh.triangles;
+    let elements = &solution.receiver_radiosity[mesh.receiver_count()..];
+    let floor = tris.first_patch[2] as usize..tris.first_patch[3] as usize;
+    let mut under = 0;
+    for e in floor.flat_map(|p| tris.elements(p)) {
+        let x = tris.element_center[e];
+        if (x - v(0.0, -1.0, 0.0)).length() < 0.25 {
+            assert_eq!(elements[e].x, 0.0, "floor element at {x} under the blocker");
+            under += 1;
+        }
+    }
+    assert!(under > 0);
+}
+
 /// A closed unit cube of 37 x 37 squares a face (16,428 triangles): the floor emits 1,
 /// every face reflects 0.5, so all light lands on the faces and the radiosity power is
 /// the emitted power over 1 - 0.5. (A lamp outside, facing away, makes the script a
