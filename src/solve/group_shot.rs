@@ -2,8 +2,9 @@
 //! patch shoots as that triangle, a quadtree of its midpoint split. A group of many small
 //! triangles shoots as a cluster: per direction class of its patches one square of the
 //! class's area, at its centroid, facing its mean normal, sending the class's light (so
-//! the flux it sends is theirs), which receivers see as any other shooter; its rays aim
-//! at the squares' centres and pass the group's own triangles.
+//! the flux it sends is theirs), which receivers farther than `NEAR` times its size see
+//! as any other shooter (their rays aim at the squares' centres and pass the group's own
+//! triangles); nearer triangles see its patches one by one, a ray to each.
 
 use glam::DVec3;
 

@@ -32,6 +32,9 @@
 //!   elements and patches).
 //! - `adapt`, `remesh`, `penumbra`: the adaptive solve, the move onto a refined mesh, and
 //!   the record of where shadow rays disagreed, which the refinement reads.
+//! - `triangles`, `group_shot`, `sweep`, `triangle_remesh`: triangle meshes' light, the
+//!   shots of their groups, the stochastic sweeps of their reflected light on large
+//!   meshes, and their part of the move onto a refined mesh.
 //! - `kernel` (the form-factor inner loop), `isa` (the one dispatch over AVX-512, AVX2 and
 //!   portable code), `formfactor`, `visibility`, `contact`, `ambient`: the numerical parts,
 //!   each replaceable on its own.

@@ -7,8 +7,7 @@
 //! its area. Flux is conserved exactly (what no element gets has left the scene, or hit
 //! a face from behind), and a sweep costs rays in proportion to the flux it shoots, not
 //! shots times receivers: it is how the reflected light of large meshes is solved.
-//! Light from emitters is still shot element by element (`receive`), so shadows from
-//! lamps are exact.
+//! Light from emitters is still shot element by element (`receive`), with shadow rays.
 
 use glam::DVec3;
 use rayon::prelude::*;

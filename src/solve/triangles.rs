@@ -1,10 +1,12 @@
 //! The triangle patches' part of a solve (`mesh::Triangles`): their light, the shooter a
 //! triangle patch makes (a quadtree of its midpoint split, so the parallelograms'
 //! receiving steps take it as they take a patch of elements), and the shot onto their
-//! elements from any shooter. Each group first decides how it receives (dark, element by
-//! element, or coarse: one sample per direction class); an element then gets the exact
-//! form factor at its centroid to the shooter's polygons (the whole shooter where it is
-//! far for its size), times the share of rays to the shooter's targets nothing blocks.
+//! elements from any shooter. The shot walks the tree over the groups from its root,
+//! skipping what lies behind a flat shooter and, on large meshes, playing Russian
+//! roulette on what could get little of its flux or lies out of its sight (`reached`);
+//! each reached element gets the exact form factor at its centroid to the shooter's
+//! polygons (the whole shooter where it is far for its size), times the share of rays to
+//! the shooter's targets nothing blocks.
 
 use glam::DVec3;
 use rayon::prelude::*;
