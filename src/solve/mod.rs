@@ -53,6 +53,7 @@ mod adapt;
 mod band;
 mod coarse;
 mod control;
+mod draws;
 mod gather;
 mod group_shot;
 mod horizon;

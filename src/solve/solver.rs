@@ -485,7 +485,8 @@ impl ShooterPlace {
         ShooterPlace { surface: Some(surface), shape, corners, normal }
     }
 
-    /// Triangle patch `p` of `tris` (none for a degenerate one, which a Scene has not).
+    /// Triangle patch `p` of `tris` (none for a needle too thin for a `Parallelogram`,
+    /// which a mesh's validation, checking areas only, lets through).
     pub(super) fn triangle(tris: &crate::mesh::Triangles, p: usize) -> Option<ShooterPlace> {
         let c = tris.corners[p];
         let shape = Parallelogram::new(c[0], c[1], c[2])?;

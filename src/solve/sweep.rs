@@ -12,9 +12,10 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use super::draws::{Draws, Stream};
 use super::schedule::Channels;
 use super::solver::Solver;
-use super::triangles::{cosine_direction, SplitMix};
+use super::triangles::cosine_direction;
 use crate::geom::Ray;
 use crate::mesh::Mesh;
 
@@ -82,7 +83,7 @@ impl Solver<'_> {
                         let e = e as usize;
                         let normal = tris.normal[tris.element_patch[e] as usize];
                         let corners = tris.element_corners(e);
-                        let mut rng = SplitMix::new(seed, e as u64);
+                        let mut rng = Draws::new(seed, Stream::Sweep, e as u64);
                         for _ in 0..n {
                             let (r1, r2) = (rng.next(), rng.next());
                             let origin = uniform_point(&corners, r1, r2) + normal * (1e-7 * scale);

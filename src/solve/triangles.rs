@@ -11,6 +11,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use super::draws::{uniform, Draws, Stream};
 use super::formfactor::point_to_polygon;
 use super::shooter::{Block, Shooter};
 use super::tuning::{FLUX_MARGIN, MAX_LEVEL, NEAR, OCCLUDED_KEEP, SCOUT_HITS, SCOUT_RAYS};
@@ -300,7 +301,7 @@ pub(super) fn receive(
     // Per reached group, its elements' irradiance (times the roulette's weight).
     let irradiance: Vec<Vec<DVec3>> = reached
         .par_iter()
-        .map(|&(g, w)| {
+        .map(|&(g, w, _)| {
             let mut out = Vec::new();
             for &p in tris.group(g as usize) {
                 out.extend(tris.elements(p as usize).map(|e| w * ctx.element_irradiance(e)));
@@ -316,7 +317,7 @@ pub(super) fn receive(
     // (Counted where no roulette played: a kept node's weighted light is a draw, which
     // would often pass the margin and bias the shot down if scaled.)
     let mut received = DVec3::ZERO;
-    for (&(g, _), irr) in reached.iter().zip(&irradiance).filter(|((_, w), _)| *w == 1.0) {
+    for (&(g, ..), irr) in reached.iter().zip(&irradiance).filter(|((.., played), _)| !played) {
         let areas =
             tris.group(g as usize).iter().flat_map(|&p| tris.elements(p as usize).map(|e| tris.element_area(e)));
         received += irr.iter().zip(areas).map(|(i, a)| *i * a).sum::<DVec3>();
@@ -329,7 +330,7 @@ pub(super) fn receive(
         }
     }));
     let mut updated = 0;
-    for (&(g, _), irr) in reached.iter().zip(&irradiance) {
+    for (&(g, ..), irr) in reached.iter().zip(&irradiance) {
         if irr.iter().all(|i| *i == DVec3::ZERO) {
             continue;
         }
@@ -384,30 +385,31 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    /// The groups the shot reaches and the weight of each (1, or more where the roulette
-    /// let a node through), from the root of the tree down: a node wholly behind the
-    /// shooter's plane is skipped, one that can get less than the quantum plays.
-    fn reached(&self, flux: f64, roulette: Roulette) -> Vec<(u32, f64)> {
+    /// The groups the shot reaches, the weight of each (1, or more where the roulette let
+    /// a node through) and whether a roulette played on its path, from the root of the
+    /// tree down: a node wholly behind the shooter's plane is skipped, one that can get
+    /// less than the quantum plays.
+    fn reached(&self, flux: f64, roulette: Roulette) -> Vec<(u32, f64, bool)> {
         let nodes = self.mesh.triangles.group_nodes();
         let scouted = (roulette.quantum > 0.0).then(|| self.scout(roulette.seed));
         let seen = scouted.as_deref();
         let mut out = Vec::new();
         // Each node with its weight and whether an ancestor was kept as hidden (the rule
         // plays once a path, so weights do not grow by its inverse at every level).
-        let mut stack = vec![(0u32, 1.0f64, false)];
-        while let Some((k, w, hidden)) = stack.pop() {
+        let mut stack = vec![(0u32, 1.0f64, false, false)];
+        while let Some((k, w, hidden, played)) = stack.pop() {
             let node = &nodes[k as usize];
             if self.source.plane.is_some_and(|(x, n)| behind(&node.bounds, x, n)) {
                 continue;
             }
             let bound = w * flux_bound(flux, &self.source.bounds, &node.bounds);
-            let w = if roulette.quantum > 0.0 && bound < roulette.quantum {
-                if uniform(roulette.seed, k) * roulette.quantum >= bound {
+            let (w, played) = if roulette.quantum > 0.0 && bound < roulette.quantum {
+                if uniform(roulette.seed, Stream::Roulette, u64::from(k)) * roulette.quantum >= bound {
                     continue;
                 }
-                w * roulette.quantum / bound
+                (w * roulette.quantum / bound, true)
             } else {
-                w
+                (w, played)
             };
             // A node none of the shot's scouting rays hit, though `SCOUT_HITS` of them
             // would have were it in full sight, is most likely hidden (behind walls): it
@@ -417,7 +419,7 @@ impl Ctx<'_> {
                     let expected = SCOUT_RAYS as f64 * flux_bound(1.0, &self.source.bounds, &node.bounds);
                     if expected < SCOUT_HITS {
                         (w, false)
-                    } else if uniform(roulette.seed ^ 0x5EED, k) < OCCLUDED_KEEP {
+                    } else if uniform(roulette.seed, Stream::Hidden, u64::from(k)) < OCCLUDED_KEEP {
                         (w / OCCLUDED_KEEP, true)
                     } else {
                         continue;
@@ -427,10 +429,10 @@ impl Ctx<'_> {
             };
             match node.children {
                 Some([a, b]) => {
-                    stack.push((b, w, hidden));
-                    stack.push((a, w, hidden));
+                    stack.push((b, w, hidden, played || hidden));
+                    stack.push((a, w, hidden, played || hidden));
                 }
-                None => out.push((node.first, w)),
+                None => out.push((node.first, w, played || hidden)),
             }
         }
         out
@@ -451,7 +453,7 @@ impl Ctx<'_> {
                 .into_par_iter()
                 .with_min_len(256)
                 .filter_map(|r| {
-                    let mut rng = SplitMix::new(seed ^ 0x5C0_u64, u64::from(r));
+                    let mut rng = Draws::new(seed, Stream::Scout, u64::from(r));
                     let mut pick = rng.next() * total;
                     let b = emitters.iter().zip(&flux).find(|(_, f)| {
                         pick -= **f;
@@ -612,15 +614,6 @@ fn behind(b: &Aabb, x: DVec3, n: DVec3) -> bool {
     (far - x).dot(n) <= 0.0
 }
 
-/// A uniform number in [0, 1) from a seed and a key (SplitMix64's finaliser).
-fn uniform(seed: u64, key: u32) -> f64 {
-    let mut z = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ u64::from(key).wrapping_add(0xD1B5_4A32_D192_ED03);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64
-}
-
 /// A uniform point of convex polygon `poly` from three uniform numbers (a fan
 /// triangle by area, then a point of it).
 fn polygon_point(poly: &[DVec3], r0: f64, r1: f64, r2: f64) -> DVec3 {
@@ -642,25 +635,6 @@ pub(super) fn cosine_direction(n: DVec3, r1: f64, r2: f64) -> DVec3 {
     let phi = std::f64::consts::TAU * r1;
     let (sin, cos) = (r2.sqrt(), (1.0 - r2).sqrt());
     t1 * (sin * phi.cos()) + t2 * (sin * phi.sin()) + n * cos
-}
-
-/// SplitMix64, seeded by a shot and a key, so any thread draws alike.
-pub(super) struct SplitMix(u64);
-
-impl SplitMix {
-    pub(super) fn new(seed: u64, key: u64) -> SplitMix {
-        SplitMix(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ key.wrapping_mul(0xD1B5_4A32_D192_ED03))
-    }
-
-    /// A uniform number in [0, 1).
-    pub(super) fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
 }
 
 fn centroid(poly: &[DVec3]) -> DVec3 {
