@@ -209,3 +209,53 @@ fn the_triangles_split_no_deeper_than_the_budget_allows() {
     assert!(unbounded > 4000, "the cube splits into {unbounded} elements");
     assert!(bounded <= 4000, "{bounded} elements over a budget of 4000");
 }
+
+/// A closed box of triangles standing on a floor of triangles, its bottom face coplanar
+/// with and touching the floor, under a lamp: the floor under the box and the box's
+/// bottom get no light (the touching faces hide each other), the floor beside it does.
+#[test]
+fn a_box_of_triangles_standing_on_a_floor_of_triangles_darkens_what_it_touches() {
+    let script = "gn_material lamp radiosity reflect {0 0 0} emission {1 1 1}\n\
+                  gn_material grey radiosity reflect {0.5 0.5 0.5} emission {0 0 0}\n\
+                  gn_model lamp polygon {{-0.5 -0.5 2} {-0.5 0.5 2} {0.5 0.5 2} {0.5 -0.5 2}} material lamp\n\
+                  gn_camera c eye {0 -3 1} lookat {0 0 0} up {0 0 1} shadows 4\n\
+                  gn_render c threshold 0.001 mesh fixed\n";
+    let mut scene = Scene::from_script(script, &Limits::default()).expect("a valid scene");
+    let v = DVec3::new;
+    scene.meshes.push(grid("floor", 1, v(-2.0, -2.0, 0.0), v(4.0, 0.0, 0.0), v(0.0, 4.0, 0.0), 20));
+    // The box [-0.5, 0.5]^2 x [0, 0.6], its faces out (the bottom's front down, on the floor).
+    let (lo, hi) = (v(-0.5, -0.5, 0.0), v(0.5, 0.5, 0.6));
+    let faces = [
+        (lo, v(0.0, 1.0, 0.0), v(1.0, 0.0, 0.0)),                  // bottom, -z
+        (v(lo.x, lo.y, hi.z), v(1.0, 0.0, 0.0), v(0.0, 1.0, 0.0)), // top, +z
+        (lo, v(1.0, 0.0, 0.0), v(0.0, 0.0, 0.6)),                  // y = -0.5, -y
+        (v(lo.x, hi.y, lo.z), v(0.0, 0.0, 0.6), v(1.0, 0.0, 0.0)), // y = 0.5, +y
+        (lo, v(0.0, 0.0, 0.6), v(0.0, 1.0, 0.0)),                  // x = -0.5, -x
+        (v(hi.x, lo.y, lo.z), v(0.0, 1.0, 0.0), v(0.0, 0.0, 0.6)), // x = 0.5, +x
+    ];
+    for (k, (o, a, b)) in faces.into_iter().enumerate() {
+        scene.meshes.push(grid(&format!("box{k}"), 1, o, a, b, 5));
+    }
+    let mesh = Mesh::new(&scene);
+    let solution = solve(&scene, &mesh, &mut (), &Cancel::new());
+    let tris = &mesh.triangles;
+    let elements = &solution.receiver_radiosity[mesh.receiver_count()..];
+    let range = |m: usize| tris.first_patch[m] as usize..tris.first_patch[m + 1] as usize;
+    let (mut under, mut beside) = (0, 0);
+    for p in range(1) {
+        let x = tris.element_center[tris.elements(p).start];
+        let b = elements[tris.elements(p).start].x;
+        if x.x.abs().max(x.y.abs()) < 0.45 {
+            assert_eq!(b, 0.0, "floor at {x} under the box");
+            under += 1;
+        } else if x.x.abs().max(x.y.abs()) > 0.6 && x.x.abs().max(x.y.abs()) < 1.5 {
+            assert!(b > 0.0, "floor at {x} beside the box");
+            beside += 1;
+        }
+    }
+    for p in range(2) {
+        assert_eq!(elements[tris.elements(p).start].x, 0.0, "the box's bottom");
+    }
+    let top: f64 = range(3).map(|p| elements[tris.elements(p).start].x).sum();
+    assert!(under > 0 && beside > 0 && top > 0.0);
+}
