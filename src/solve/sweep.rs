@@ -3,8 +3,8 @@
 //! stochastic Jacobi iteration in Bekaert's terms). An element sends at least one ray,
 //! and one for each `quantum` of its flux, from a uniform point of it in a
 //! cosine-distributed direction; each ray carries an equal share of the element's flux
-//! to the first thing it hits, whose element takes its reflectance times that flux over
-//! its area. Flux is conserved exactly (what no element gets has left the scene, or hit
+//! to the first thing it hits, whose element (a triangle's, or a parallelogram surface's)
+//! takes its reflectance times that flux over its area. Flux is conserved exactly (what no element gets has left the scene, or hit
 //! a face from behind), and a sweep costs rays in proportion to the flux it shoots, not
 //! shots times receivers: it is how the reflected light of large meshes is solved.
 //! Light from emitters is still shot element by element (`receive`), with shadow rays.
@@ -29,7 +29,8 @@ impl Solver<'_> {
             && self.only.is_none()
     }
 
-    /// One sweep of the unshot light of every group that has shot its emitted light. Returns the elements that got light.
+    /// One sweep of the unshot light of every triangle group that has shot its emitted
+    /// light. Returns the elements that got light.
     pub(super) fn sweep(&mut self) -> u64 {
         let mesh = self.mesh;
         let tris = &mesh.triangles;
