@@ -11,7 +11,7 @@
 use glam::DVec3;
 
 use super::plan::MAX_LEVEL;
-use super::triangles::{barycentric, elements_of, index_at, sub_triangle, MAX_TRIANGLE_LEVEL};
+use super::triangles::{elements_of, holding, MAX_TRIANGLE_LEVEL};
 use super::{Mesh, PlanLayout, Triangles};
 
 /// An element of a planned mesh, placed on its surface's lattice.
@@ -281,20 +281,14 @@ fn resample_triangles(planned: &Triangles, values: &[DVec3], display: &Triangles
         let c = display.corners[p];
         let (lp, ld) = (planned.level[p], display.level[p]);
         let (pf, df) = (planned.first_element[p] as usize, display.first_element[p] as usize);
-        let at = |level: u8, k: usize| {
-            let s = sub_triangle(&c, level, k);
-            barycentric(&c, (s[0] + s[1] + s[2]) / 3.0)
-        };
         if lp >= ld {
             let per = (elements_of(lp) / elements_of(ld)) as f64;
             for k in 0..elements_of(lp) {
-                let (u, v) = at(lp, k);
-                out[df + index_at(ld, u, v)] += values[pf + k] / per;
+                out[df + holding(&c, ld, lp, k)] += values[pf + k] / per;
             }
         } else {
             for k in 0..elements_of(ld) {
-                let (u, v) = at(ld, k);
-                out[df + k] = values[pf + index_at(lp, u, v)];
+                out[df + k] = values[pf + holding(&c, lp, ld, k)];
             }
         }
     }

@@ -261,6 +261,14 @@ pub fn barycentric(c: &[DVec3; 3], x: DVec3) -> (f64, f64) {
     ((cc * p - b * q) / det, (a * q - b * p) / det)
 }
 
+/// Which element of triangle `c` split to `coarse` holds the centroid of element `k` of
+/// its split to `fine` (its parent, where `fine` is the deeper).
+pub fn holding(c: &[DVec3; 3], coarse: u8, fine: u8, k: usize) -> usize {
+    let s = sub_triangle(c, fine, k);
+    let (u, v) = barycentric(c, (s[0] + s[1] + s[2]) / 3.0);
+    index_at(coarse, u, v)
+}
+
 /// The signed axis nearest `n`: 0 +x, 1 -x, 2 +y, 3 -y, 4 +z, 5 -z.
 pub fn direction_class(n: DVec3) -> u8 {
     let a = n.abs();

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use super::draws::{Draws, Stream};
 use super::schedule::Channels;
 use super::solver::Solver;
-use super::triangles::cosine_direction;
+use super::triangles::{cosine_direction, triangle_point};
 use crate::geom::Ray;
 use crate::mesh::Mesh;
 
@@ -87,7 +87,7 @@ impl Solver<'_> {
                         let mut rng = Draws::new(seed, Stream::Sweep, e as u64);
                         for _ in 0..n {
                             let (r1, r2) = (rng.next(), rng.next());
-                            let origin = uniform_point(&corners, r1, r2) + normal * (1e-7 * scale);
+                            let origin = triangle_point(&corners, r1, r2) + normal * (1e-7 * scale);
                             let ray = Ray::new(origin, cosine_direction(normal, rng.next(), rng.next()));
                             let wall = occluders.bvh().nearest(&ray, 0.0, f64::INFINITY);
                             let limit = wall.map_or(f64::INFINITY, |(_, h)| h.t);
@@ -205,9 +205,3 @@ fn add(c: &mut Channels, k: usize, v: DVec3) {
 
 /// Rays a sweep traces between applying their hits.
 const BATCH_RAYS: u64 = 1 << 18;
-
-/// A uniform point of triangle `c` from two uniform numbers.
-fn uniform_point(c: &[DVec3; 3], r1: f64, r2: f64) -> DVec3 {
-    let s = r1.sqrt();
-    c[0] * (1.0 - s) + c[1] * (s * (1.0 - r2)) + c[2] * (s * r2)
-}

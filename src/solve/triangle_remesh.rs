@@ -13,7 +13,7 @@ use super::solver::{ShooterPlace, Solver};
 use super::surfaces::starting_light;
 use super::triangles::{self, flux_bound, prepare_triangle_shooter, Source};
 use crate::geom::Aabb;
-use crate::mesh::triangles::{barycentric, elements_of, index_at, sub_triangle};
+use crate::mesh::triangles::{elements_of, holding, sub_triangle};
 use crate::mesh::Triangles;
 
 impl Solver<'_> {
@@ -32,10 +32,8 @@ impl Solver<'_> {
             let c = tris.corners[p];
             for k in 0..elements_of(to) {
                 let s = sub_triangle(&c, to, k);
-                let x = (s[0] + s[1] + s[2]) / 3.0;
-                let (u, v) = barycentric(&c, x);
-                let up = sub_triangle(&c, from, index_at(from, u, v));
-                children.push((x, tris.normal[p], s));
+                let up = sub_triangle(&c, from, holding(&c, from, to, k));
+                children.push(((s[0] + s[1] + s[2]) / 3.0, tris.normal[p], s));
                 parents.push(((up[0] + up[1] + up[2]) / 3.0, tris.normal[p], up));
                 index.push(tris.first_element[p] as usize + k);
             }

@@ -17,7 +17,7 @@ use super::shooter::{Block, Shooter};
 use super::tuning::{FLUX_MARGIN, MAX_LEVEL, NEAR, OCCLUDED_KEEP, SCOUT_HITS, SCOUT_RAYS};
 use super::visibility::{self, Occluders};
 use crate::geom::{Aabb, Ray};
-use crate::mesh::triangles::{barycentric, elements_of, index_at, longest_edge, sub_triangle};
+use crate::mesh::triangles::{barycentric, elements_of, holding, index_at, longest_edge, sub_triangle};
 use crate::mesh::{Mesh, Triangles};
 use crate::scene::Scene;
 
@@ -100,9 +100,7 @@ impl TriangleLight {
             let (from, to) = (old.level[p], new.level[p]);
             let first = old.first_element[p] as usize;
             for k in 0..elements_of(to) {
-                let s = sub_triangle(&new.corners[p], to, k);
-                let (u, v) = barycentric(&new.corners[p], (s[0] + s[1] + s[2]) / 3.0);
-                let parent = first + if from == to { k } else { index_at(from, u, v) };
+                let parent = first + if from == to { k } else { holding(&new.corners[p], from, to, k) };
                 radiosity.push(self.element_radiosity[parent]);
                 unshot.push(self.element_unshot[parent]);
             }
@@ -337,23 +335,15 @@ pub(super) fn receive(
         let mut k = 0;
         for &p in tris.group(g as usize) {
             let p = p as usize;
-            let range = tris.elements(p);
             let reflect = light.reflect[p] * scale_down;
-            let (mut radiosity, mut unshot, mut power) = (DVec3::ZERO, DVec3::ZERO, 0.0);
-            for e in range.clone() {
+            for e in tris.elements(p) {
                 let increment = reflect * irr[k];
                 light.element_radiosity[e] += increment;
                 light.element_unshot[e] += increment;
-                radiosity += light.element_radiosity[e];
-                unshot += light.element_unshot[e];
-                power += light.element_unshot[e].abs().element_sum();
                 k += 1;
             }
-            let n = range.len() as f64;
-            light.radiosity[p] = radiosity / n;
-            light.unshot[p] = unshot / n;
-            light.power[p] = power / n * tris.area[p];
-            updated += range.len() as u64;
+            light.refresh_patch(tris, p);
+            updated += tris.elements(p).len() as u64;
         }
         light.group_power[g as usize] = tris.group(g as usize).iter().map(|&p| light.power[p as usize]).sum();
     }
@@ -625,8 +615,13 @@ fn polygon_point(poly: &[DVec3], r0: f64, r1: f64, r2: f64) -> DVec3 {
         pick -= area(k);
         k += 1;
     }
+    triangle_point(&[poly[0], poly[k], poly[k + 1]], r1, r2)
+}
+
+/// A uniform point of triangle `c` from two uniform numbers.
+pub(super) fn triangle_point(c: &[DVec3; 3], r1: f64, r2: f64) -> DVec3 {
     let s = r1.sqrt();
-    poly[0] * (1.0 - s) + poly[k] * (s * (1.0 - r2)) + poly[k + 1] * (s * r2)
+    c[0] * (1.0 - s) + c[1] * (s * (1.0 - r2)) + c[2] * (s * r2)
 }
 
 /// A cosine-distributed direction about unit normal `n` from two uniform numbers.

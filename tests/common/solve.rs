@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 use gnrad::gn::LineIndex;
 use gnrad::mesh::Mesh;
-use gnrad::scene::{Limits, MemoryFiles, MeshMode, Scene, SolveSettings};
+use gnrad::scene::{Limits, MemoryFiles, MeshMode, Scene, SolveSettings, TriangleMesh};
 use gnrad::solve::{Cancel, Solution, SolveConfig, Solver};
 
 /// The scene a script describes, within the default limits, as the solver tests on the
@@ -281,4 +281,24 @@ pub fn parallel_rectangles([x0, x1, y0, y1]: [f64; 4], [a0, a1, b0, b1]: [f64; 4
         }
     }
     sum / (2.0 * PI * (x1 - x0) * (y1 - y0))
+}
+
+/// The parallelogram `o + s a + t b` (s, t in [0, 1]) as `n` x `n` squares of two
+/// triangles each, facing along a x b.
+pub fn grid(name: &str, material: usize, o: DVec3, a: DVec3, b: DVec3, n: u32) -> TriangleMesh {
+    let mut vertices = Vec::new();
+    for j in 0..=n {
+        for i in 0..=n {
+            vertices.push(o + a * (f64::from(i) / f64::from(n)) + b * (f64::from(j) / f64::from(n)));
+        }
+    }
+    let mut triangles = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let v = |i: u32, j: u32| j * (n + 1) + i;
+            triangles.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
+            triangles.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
+        }
+    }
+    TriangleMesh { name: name.into(), material, vertices, triangles }
 }

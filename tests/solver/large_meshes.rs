@@ -8,22 +8,8 @@ use gnrad::mesh::Mesh;
 use gnrad::scene::{Limits, MemoryFiles, Scene};
 use gnrad::solve::{solve, Cancel, Observer, Progress, Solution, Stop};
 
-use super::triangles::{cube_faces, grid};
-
-/// Howell's catalogue B-3: a differential area parallel to an x by y rectangle at height h
-/// over one of its corners.
-fn corner_factor(x: f64, y: f64, h: f64) -> f64 {
-    let (a, b) = (x / h, y / h);
-    let (ra, rb) = ((1.0 + a * a).sqrt(), (1.0 + b * b).sqrt());
-    (a / ra * (b / ra).atan() + b / rb * (a / rb).atan()) / (2.0 * std::f64::consts::PI)
-}
-
-/// B-3 by superposition: from a point at the origin to the rectangle [x0, x1] x [y0, y1]
-/// at height h facing it.
-fn rectangle_factor(x0: f64, x1: f64, y0: f64, y1: f64, h: f64) -> f64 {
-    let f = |x: f64, y: f64| x.signum() * y.signum() * corner_factor(x.abs(), y.abs(), h);
-    f(x1, y1) - f(x0, y1) - f(x1, y0) + f(x0, y0)
-}
+use super::triangles::cube_faces;
+use crate::common::solve::{grid, point_to_parallel_rectangle, solve_on_one_and_two_threads};
 
 /// A square lamp (side 0.5, at height 2, facing down), a black square (side 1, at height 1)
 /// under it and a floor of 40 x 40 squares (side 4) under both: triangles alone.
@@ -56,7 +42,7 @@ fn a_triangle_blocks_light_in_a_scene_of_triangles_alone() {
                 assert_eq!(b, 0.0, "element at {x} in the umbra");
                 umbra += 1;
             } else if x.x.abs().min(x.y.abs()) > 1.3 {
-                let f = rectangle_factor(-0.25 - x.x, 0.25 - x.x, -0.25 - x.y, 0.25 - x.y, 2.0);
+                let f = point_to_parallel_rectangle(x.x, x.y, [-0.25, 0.25, -0.25, 0.25], 2.0);
                 assert!((b - 0.5 * f).abs() < 1e-9 * f.max(1e-3), "element at {x}: {b}, Howell {}", 0.5 * f);
                 lit += 1;
             }
@@ -180,13 +166,7 @@ fn sweeps_land_on_parallelograms_and_keep_the_balance() {
 fn sweeps_and_roulette_give_the_same_solution_on_one_thread_and_two() {
     let scene = lit_room();
     let mesh = Mesh::new(&scene);
-    let on = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a pool");
-        pool.install(|| solve(&scene, &mesh, &mut (), &Cancel::new()))
-    };
-    let (one, two) = (on(1), on(2));
-    assert_eq!(one.stats.shots, two.stats.shots);
-    assert!(one.receiver_radiosity == two.receiver_radiosity, "the solutions differ");
+    solve_on_one_and_two_threads(&scene, &mesh);
 }
 
 /// Records the largest unshot fraction after the first shots of direct light.

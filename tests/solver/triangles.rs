@@ -7,6 +7,8 @@ use gnrad::mesh::Mesh;
 use gnrad::scene::{Limits, Scene, TriangleMesh};
 use gnrad::solve::{solve, Cancel, Solution};
 
+use crate::common::solve::grid;
+
 /// A cube [0, 1]^3's six inward faces, each as two triangles (counter-clockwise seen
 /// from inside), the faces `as_triangles` selects; the others as parallelograms.
 fn cube(as_triangles: [bool; 6], emission: f64, reflect: f64, shadows: u8, mesh: &str) -> Scene {
@@ -160,26 +162,6 @@ pub(crate) fn cube_faces(n: u32, materials: [usize; 6]) -> Vec<TriangleMesh> {
         meshes.push(grid(&format!("face{k}"), materials[k], o, a, b, n));
     }
     meshes
-}
-
-/// The parallelogram `o + s a + t b` (s, t in [0, 1]) as `n` x `n` squares of two
-/// triangles each, facing along a x b.
-pub(crate) fn grid(name: &str, material: usize, o: DVec3, a: DVec3, b: DVec3, n: u32) -> TriangleMesh {
-    let mut vertices = Vec::new();
-    for j in 0..=n {
-        for i in 0..=n {
-            vertices.push(o + a * (f64::from(i) / f64::from(n)) + b * (f64::from(j) / f64::from(n)));
-        }
-    }
-    let mut triangles = Vec::new();
-    for j in 0..n {
-        for i in 0..n {
-            let v = |i: u32, j: u32| j * (n + 1) + i;
-            triangles.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
-            triangles.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
-        }
-    }
-    TriangleMesh { name: name.into(), material, vertices, triangles }
 }
 
 #[test]
